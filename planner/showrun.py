@@ -4,8 +4,12 @@ A step starts *moving*; once every controlled robot is within CONVERGED_DISTANCE
 is *holding*; a robot drifting beyond UNCONVERGED_DISTANCE (a perturbation) sends it back to
 moving and restarts the hold; after ``hold`` seconds of holding the next step starts; after the
 last one the show is *finished*. ``stop`` halts every robot until ``next``/``goto``/``load``.
-Pure logic on the planner's Commands: the same runner serves the ideal loop, the planner node on
-the bus and the lab PC.
+
+A step's timeout lives here, and only here: a step that has not moved on after
+``timeout_factor * bound + timeout_pad`` seconds, where ``bound`` is max_i(distance_i) / vmax
+at the step's first tick with goals (docs/architecture.md section 10), is recorded in
+``timed_out`` and the show moves on with reason "timeout". Pure logic on the planner's
+Commands: the same runner serves the ideal loop, the planner node on the bus and the lab PC.
 """
 
 from __future__ import annotations
@@ -27,19 +31,47 @@ class StepChange:
     """What the caller must do after an update: load these patterns (None: stop the robots)."""
 
     step: int  # new step index, -1 when none
-    reason: str  # "start", "converged", "goto", "next", "load", "stop", "finished"
+    reason: str  # one of REASONS
+
+
+REASONS = ("start", "converged", "goto", "next", "load", "stop", "finished", "timeout")
 
 
 class ShowRunner:
-    """Drives a Show step by step from the planner's per-tick distances to goals."""
+    """Drives a Show step by step from the planner's per-tick distances to goals.
 
-    def __init__(self, show: Show | None = None) -> None:
+    max_speed: m/s, the robots' top speed (the bound's vmax); None: steps never time out.
+    timeout_factor, timeout_pad: a step times out after factor * bound + pad seconds.
+    """
+
+    def __init__(
+        self,
+        show: Show | None = None,
+        *,
+        max_speed: float | None = None,
+        timeout_factor: float = 4.0,
+        timeout_pad: float = 30.0,
+    ) -> None:
+        if max_speed is not None and not max_speed > 0:
+            raise ValueError(f"max_speed must be > 0 m/s, got {max_speed}")
         self.show = show
+        self.max_speed = max_speed
+        self.timeout_factor = float(timeout_factor)
+        self.timeout_pad = float(timeout_pad)
         self.step = -1
         self.state = "idle"
         self.converged_since: float | None = None
         self.first_converged: float | None = None  # when the current step first converged
         self.step_started: float | None = None
+        self.bound: float | None = None  # s, the current step's bound (None: no goals yet)
+        self.timed_out: list[int] = []  # the steps that timed out, in order
+
+    @property
+    def timeout(self) -> float | None:
+        """s after its start at which the current step times out (None: not known yet)."""
+        if self.bound is None or self.max_speed is None:
+            return None
+        return self.timeout_factor * self.bound + self.timeout_pad
 
     @property
     def step_name(self) -> str:
@@ -81,9 +113,11 @@ class ShowRunner:
         assert self.show is not None
         self.converged_since = None
         self.first_converged = None
+        self.bound = None
         if step >= len(self.show.steps):
             self.state = "finished"
-            return StepChange(-1, "finished")
+            # a last step that timed out ends the show with that reason
+            return StepChange(-1, "timeout" if reason == "timeout" else "finished")
         self.step = step
         self.state = "moving"
         self.step_started = t
@@ -92,12 +126,15 @@ class ShowRunner:
     # ----------------------------------------------------------------------------- progress
     def update(self, t: float, distance: np.ndarray, has_goal: np.ndarray) -> StepChange | None:
         """Feed one tick: ``distance`` (n,) m from each robot to its goal, ``has_goal`` (n,)
-        bool. Returns a StepChange when the step advanced (or the show finished)."""
+        bool. Returns a StepChange when the step advanced (or the show finished), by
+        convergence and hold or by the step's timeout."""
         if self.state not in ("moving", "holding") or self.show is None:
             return None
         d = np.asarray(distance)[np.asarray(has_goal, bool)]
         if d.size == 0:
             return None
+        if self.bound is None and self.max_speed is not None:
+            self.bound = float(d.max() / self.max_speed)
         if self.converged_since is None:
             if np.all(d < CONVERGED_DISTANCE):
                 self.converged_since = t
@@ -110,4 +147,12 @@ class ShowRunner:
         hold = self.show.steps[self.step].hold
         if self.converged_since is not None and t - self.converged_since >= hold - 1e-9:
             return self._goto(self.step + 1, t, "converged")
+        timeout = self.timeout
+        if (
+            timeout is not None
+            and self.step_started is not None
+            and t - self.step_started > timeout
+        ):
+            self.timed_out.append(self.step)
+            return self._goto(self.step + 1, t, "timeout")
         return None

@@ -57,7 +57,9 @@ class Keys:
     patterns: str  # PatternsMsg, planner -> monitor (outlines of the current step)
     cmd: str  # CommandsMsg, planner -> radio / simrobots
     show: str  # queryable: ShowRequest -> ShowReply, operator -> planner
+    show_state: str  # ShowReply, planner -> listeners: the show's state after each change
     clock: str  # ClockMsg, simrobots -> all
+    truth: str  # PosesMsg (frame = control tick), simulator -> measurement: the true poses
     alive_all: str  # every liveliness token of the arena
 
     def alive(self, node: str) -> str:
@@ -89,7 +91,9 @@ def keys(arena: str = "arena0") -> Keys:
         patterns=f"{base}/patterns",
         cmd=f"{base}/cmd",
         show=f"{base}/show",
+        show_state=f"{base}/show/state",
         clock=f"{base}/clock",
+        truth=f"{base}/sim/truth",
         alive_all=f"{base}/alive/*",
     )
 
@@ -161,18 +165,25 @@ def open_session(
     """``with open_session(bus, "listen") as session: ...`` -- closes the session on exit (a
     live callback subscriber would otherwise keep the interpreter from exiting).
 
-    role "auto" (a ``swarmstage node`` started on its own): listen if nobody listens on the
-    endpoint yet, else connect. A connecting peer whose listener is not up yet keeps retrying in
-    the background, so nodes may start in any order."""
+    role "listen": an endpoint already in use is a BusError naming it (never a silent move to
+    another port). role "auto" (a ``swarmstage node`` started on its own): listen if nobody
+    listens on the endpoint yet, else connect. A connecting peer whose listener is not up yet
+    keeps retrying in the background, so nodes may start in any order."""
     if role == "auto":
         role = "connect" if _someone_listens(endpoint or bus.listen) else "listen"
         if bus.mode == "client":
             role = "connect"
     config = zenoh_config(bus, role=role, endpoint=endpoint)
+    where = endpoint or bus.listen
     try:
         session = zenoh.open(config)
     except Exception as e:
-        where = endpoint or bus.listen
+        if role == "listen" and "already in use" in str(e).lower():
+            raise BusError(
+                f"endpoint {where} is already in use (another swarmstage run, or another "
+                "program, listens there): stop it, or choose another endpoint "
+                "(--endpoint tcp/127.0.0.1:PORT, or bus.listen in config/bus.toml)"
+            ) from None
         raise BusError(f"cannot open a zenoh session ({role} {where}): {e}") from e
     try:
         yield session
@@ -190,6 +201,20 @@ def _someone_listens(endpoint: str) -> bool:
             return True
     except OSError:
         return False
+
+
+def port_free(endpoint: str) -> bool:
+    """Whether a TCP listener could bind ``endpoint`` (tcp/127.0.0.1:PORT) right now."""
+    m = re.match(r"^tcp/(.+):(\d+)$", check_loopback(endpoint))
+    if not m:
+        return True
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as zenoh's listener does
+        try:
+            s.bind((m.group(1).strip("[]").replace("localhost", "127.0.0.1"), int(m.group(2))))
+        except OSError:
+            return False
+    return True
 
 
 def free_port() -> int:

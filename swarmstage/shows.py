@@ -313,3 +313,48 @@ def _color(data: Any, where: Where) -> tuple[int, int, int]:
     if any(v > 255 for v in rgb):
         raise where.error(f"must be integers 0..255, got {rgb}")
     return (rgb[0], rgb[1], rgb[2])
+
+
+def load_show_request(
+    text: str,
+    *,
+    base: Path,
+    robots: int,
+    arena: ArenaConfig | None = None,
+    robot: RobotType | None = None,
+    fixed_arena: bool = False,
+) -> LoadedShow:
+    """A show given as text: a built-in name, a show file (relative to ``base``) or the TOML
+    text of a show (an operator's "load" request, or a lab config's ``show``).
+
+    A show drawn for fewer robots is scaled up with its arena; with ``fixed_arena`` (the lab,
+    which cannot grow its arena) every scaled step must still fit inside ``arena``."""
+    import tomllib
+
+    if "\n" in text or "=" in text:
+        where = Where("<show request>")
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"<show request>: not valid TOML: {e}") from None
+        show = prepare_show(
+            parse_show(data, where, base), where, robots=robots, arena=arena, robot=robot
+        )
+        label = show.show.name
+    else:
+        local = base / text
+        target: str | Path = local if local.is_file() else text
+        show = load_show(target, robots=robots, arena=arena, robot=robot)
+        label = text
+    if fixed_arena and show.scale != 1.0:
+        real = arena if arena is not None else load_arena().arena
+        for i, step in enumerate(show.show.steps):
+            try:
+                validate_step(step, real.half_extent)
+            except PatternError as e:
+                raise ConfigError(
+                    f"{label}: drawn for {show.show.robots} robots, scaled x{show.scale:.3f} "
+                    f"for the fleet's {robots}, step {i} ({step.name}) no longer fits the "
+                    f"{real.size[0]} x {real.size[1]} m arena: {e.reason}"
+                ) from None
+    return show

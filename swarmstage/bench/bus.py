@@ -164,16 +164,18 @@ def end_to_end(quick: bool) -> dict[str, Any]:
     """The full simulated loop (camera frames -> tracker -> planner -> SSR1 through a pty):
     latency from a frame's publication to its tick's SSR1 bytes leaving for the radio, and
     the lockstep speed-up over real time (simulated s / wall s), for 10 and 50 robots."""
+    from swarmstage.backends.sim import run_full
+    from swarmstage.bus import loopback_endpoint
     from swarmstage.config import load_robot_type
-    from swarmstage.launch import run_full
     from swarmstage.shows import load_show
-    from swarmstage.sim import SimOptions
+    from swarmstage.simulation import SimOptions
 
     robot = load_robot_type("epuck")
     out: dict[str, Any] = {}
     for n, duration in ((10, 4.0 if quick else 20.0), (50, 2.0 if quick else 12.0)):
         show = load_show("paper", robots=n)
-        result = run_full(robot, show, n, SimOptions(seed=0, duration=duration))
+        options = SimOptions(seed=0, duration=duration)
+        result = run_full(robot, show, n, options, endpoint=loopback_endpoint())
         out[str(n)] = {
             "latency_ms": result.extra["latency_ms"],
             "speedup": result.sim_time / result.wall_time,

@@ -1,4 +1,6 @@
-"""`swarmstage node NAME`: one node as its own process on the bus."""
+"""`swarmstage node NAME`: one node of the stack as its own process on the bus (the one way a
+node runs as a process: `swarmstage sim --processes` and `swarmstage run --processes` start
+their nodes with it, and so can an operator, by hand)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("name", choices=("tracker", "planner", "radio", "sim", "monitor"))
     p.add_argument(
         "--endpoint",
-        help="zenoh endpoint to connect to / listen on (default: config/bus.toml's listen)",
+        help="zenoh endpoint to connect to / listen on (default: the bus config's listen)",
+    )
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="a lab config: the node of that lab run (default: a simulated stack from the "
+        "options below)",
     )
     p.add_argument("--robots", type=int, default=10)
     p.add_argument("--show", default="paper")
@@ -26,58 +34,62 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="simulation: answer the sim's clock ticks instead of the wall clock",
     )
-    p.add_argument("--port", help="radio: serial port URL (default: config/radio.toml)")
+    p.add_argument("--port", help="radio: serial port URL (default: the radio config's)")
     p.add_argument("--record", metavar="F.rrd", help="monitor: write a rerun recording")
     add_serve_argument(p, "monitor: serve rerun gRPC on 127.0.0.1:PORT")
 
 
-def run(args: argparse.Namespace) -> int:
-    from swarmstage.bus import open_session
-    from swarmstage.config import load_radio, load_robot_type
-    from swarmstage.launch import Stack
-    from swarmstage.node import Node
-    from swarmstage.shows import load_show
-    from swarmstage.sim import SimOptions
+def build_stack(args: argparse.Namespace):
+    """The stack this node belongs to: the lab config's, or a simulated one."""
+    import dataclasses
 
+    from swarmstage.config import load_robot_type
+    from swarmstage.shows import load_show
+    from swarmstage.stack import Stack
+
+    if args.config:
+        from swarmstage.lab_config import load_lab
+
+        return Stack.for_lab(load_lab(args.config), endpoint=args.endpoint)
     robot = load_robot_type(args.robot_type)
     show = load_show(args.show, robots=args.robots, check_goals=False)
-    stack = Stack.build(
-        robot, show, args.robots, SimOptions(seed=args.seed), endpoint=args.endpoint
-    )
-    if args.endpoint is None:
-        stack.endpoint = stack.bus.listen
+    stack = Stack.for_sim(robot, show, args.robots, seed=args.seed, endpoint=args.endpoint)
+    if not args.lockstep:
+        # a simulated fleet's nodes on the wall clock (no simulator's ticks to follow)
+        stack = dataclasses.replace(stack, backend="lab")
+    return stack
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from swarmstage.runner import run_node_process
+
+    stack = build_stack(args)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     if args.name == "sim":
         import json
 
-        from swarmstage.launch import run_sim_node
+        from swarmstage.backends.sim import run_sim
+        from swarmstage.simulation import SimOptions
 
-        result = run_sim_node(stack)
+        if stack.lab is not None:
+            raise SystemExit("swarmstage node sim: a simulator has no lab config")
+        result = run_sim(stack, SimOptions(seed=args.seed), nodes="elsewhere")
         print(json.dumps(result.summary(), default=float), flush=True)
         return 0 if result.completed and result.contacts == 0 else 1
-    with open_session(stack.bus, "auto", stack.endpoint) as session:
-        node = Node(args.name, session, stack.keys)
-        core = None
-        try:
-            if args.name == "tracker":
-                core = stack.tracker_node(node)
-            elif args.name == "planner":
-                core = stack.planner_node(node, lockstep=args.lockstep)
-            elif args.name == "radio":
-                core = stack.radio_node(node, args.port or load_radio().port)
-            else:
-                core = stack.monitor_node(node, args.record, args.serve)
-            node.mark_ready()
-            if args.name == "planner" and not args.lockstep:
-                dt = robot.control_period
-                node.spin_periodic(dt, lambda tick, now: core.step(tick, now), stop)
-            else:
-                node.spin(stop)
-        finally:
-            close = getattr(core, "close", None)
-            if callable(close):
-                close()
-            node.close()
+    try:
+        run_node_process(
+            stack,
+            args.name,
+            stop,
+            radio_port=args.port,
+            record=args.record,
+            serve=args.serve,
+        )
+    except RuntimeError as e:
+        print(f"swarmstage node {args.name}: error: {e}", file=sys.stderr)
+        return 1
     return 0

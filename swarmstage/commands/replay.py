@@ -56,24 +56,15 @@ def pose_rows(out: Any) -> list[tuple[int, float, int, float, float, float]]:
 def build_tracker(fleet_path: str | None, arena_path: str | None) -> Any:
     """A Tracker from the fleet and arena files; ConfigError for a bad codebook or a broken
     calibration (the message names the file)."""
-    from swarmstage.config import ConfigError, load_arena, load_fleet
-    from tracker.camera_model import CameraModel, CameraModelError
-    from tracker.ledcode import CodeError, validate_codebook
-    from tracker.tracker import Tracker
+    from swarmstage.config import load_arena, load_fleet
+    from swarmstage.stack import make_tracker
 
-    fleet = load_fleet(fleet_path)
-    arena = load_arena(arena_path)
-    codes = [r.code for r in fleet.robots]
-    try:
-        validate_codebook(codes)
-    except CodeError as e:
-        raise ConfigError(f"{fleet_path or 'config/fleet.toml'}: robot codes: {e}") from None
-    try:
-        model = CameraModel(arena.camera)
-        model.check(arena.arena.size)
-    except CameraModelError as e:
-        raise ConfigError(f"{arena_path or 'config/arena.toml'}: camera: {e}") from None
-    return Tracker(model, codes, fleet.ids.tolist(), fleet.bit_period, fps=float(arena.camera.fps))
+    return make_tracker(
+        load_fleet(fleet_path),
+        load_arena(arena_path),
+        fleet_source=fleet_path or "config/fleet.toml",
+        arena_source=arena_path or "config/arena.toml",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -143,7 +134,7 @@ class DryPlanner:
         self.tracker = tracker
         self.ids = np.asarray(tracker.ids, np.int64)
         self.planner = Planner(robot, seed=seed, ids=self.ids)
-        self.runner = ShowRunner(show.show)
+        self.runner = ShowRunner(show.show, max_speed=robot.max_speed)
         self.show = show
         rec, _ = open_recording(record=record)
         self.monitor = Monitor(rec, arena_size=tuple(show.arena.size), robot_radius=robot.radius)

@@ -1,4 +1,5 @@
-"""`swarmstage run --config FILE`: the lab PC (live camera, tracker, planner, serial radio)."""
+"""`swarmstage run --config FILE`: the lab PC (the stack's nodes on the lab backend,
+swarmstage.backends.lab: live camera or recording, serial radio, wall clock)."""
 
 from __future__ import annotations
 
@@ -19,13 +20,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--processes",
         action="store_true",
-        help="run the planner and the tracker as processes of their own (config: lab.processes)",
+        help="run the planner and the tracker as `swarmstage node` processes (config: "
+        "lab.processes)",
     )
     p.add_argument(
-        "--node",
-        choices=("planner", "tracker"),
-        help="run only this node of the lab stack, connecting to a running lab (what "
-        "--processes starts)",
+        "--summary", metavar="F.json", help="the run's figures from the tracked poses (as sim's)"
+    )
+    p.add_argument("--trace", metavar="F.npz", help="tracked poses, goals, commands per tick")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress line on stderr (shown on a terminal)"
     )
     p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
 
@@ -33,9 +36,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import logging
     import signal
+    import sys
     import threading
 
-    from swarmstage.lab import LabRun, load_lab
+    from swarmstage.backends.lab import LabRun
+    from swarmstage.lab_config import load_lab
+    from swarmstage.progress import Progress
 
     logging.basicConfig(
         level=getattr(logging, args.log_level), format="%(asctime)s %(name)s: %(message)s"
@@ -46,19 +52,12 @@ def run(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         previous[sig] = signal.signal(sig, lambda *_: stop.set())
     try:
-        if args.node:
-            from swarmstage.lab import run_node
-
-            stats = run_node(config, args.node, stop)
-            if args.node == "planner":
-                print(f"swarmstage run --node planner: stale-pose ticks {stats.stale_ticks}")
-            return 0
         processes = ("planner", "tracker") if args.processes else None
         lab = LabRun(config, record=args.record, serve=args.serve, processes=processes)
         try:
             lab.start()
-        except RuntimeError as e:
-            print(f"swarmstage run: {e}")
+        except (RuntimeError, ValueError) as e:  # a node that did not start, the bus in use
+            print(f"swarmstage run: error: {e}", file=sys.stderr)
             return 1
         print(
             f"swarmstage run: {len(config.fleet.robots)} robots, show {config.show.show.name}, "
@@ -71,10 +70,12 @@ def run(args: argparse.Namespace) -> int:
             timer = threading.Timer(args.duration, stop.set)
             timer.daemon = True
             timer.start()
+        progress = Progress("lab", enabled=False if args.quiet else None)
         reason = "error"
         try:
-            reason = lab.wait(stop)
+            reason = lab.wait(stop, progress=progress)
         finally:
+            progress.close()
             lab.shutdown(reason)
         s = lab.stats
         print(
@@ -82,7 +83,25 @@ def run(args: argparse.Namespace) -> int:
             f"planner: {s.stop_reply or 'n/a'}; stale-pose ticks: {s.stale_ticks}",
             flush=True,
         )
+        if args.summary or args.trace:
+            _write_outputs(args, lab, config)
         return 0 if s.all_stop_sent else 1
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _write_outputs(args: argparse.Namespace, lab, config) -> None:
+    import numpy as np
+
+    from swarmstage.commands.sim import write_summary
+
+    result = lab.result()
+    if args.trace:
+        np.savez_compressed(args.trace, **result.trace)
+    if args.summary:
+        summary = result.summary()
+        summary["show"] = config.show.show.name
+        summary["scale"] = config.show.scale
+        summary["seed"] = config.seed
+        write_summary(args.summary, summary)

@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"swarmstage show: error: {e}", file=sys.stderr)
         return 2
     if args.config:
-        from swarmstage.lab import lab_bus
+        from swarmstage.lab_config import lab_bus
 
         bus, arena = lab_bus(args.config)
     else:

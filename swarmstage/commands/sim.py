@@ -1,4 +1,5 @@
-"""`swarmstage sim`: run a show on simulated robots."""
+"""`swarmstage sim`: run a show on simulated robots: the full loop (the stack's nodes on the sim
+backend, swarmstage.backends.sim) or the ideal loop (swarmstage.ideal_loop)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import sys
 
 from swarmstage.commands.common import add_serve_argument
 
-HELP = "run a show on simulated robots (ideal loop: planner on true poses)"
+HELP = "run a show on simulated robots (full loop over the bus, or the ideal loop)"
 
 
 def _perturb(text: str) -> tuple[float, float]:
@@ -67,6 +68,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "ideal: planner on true poses, commands straight to the world",
     )
     p.add_argument("--processes", action="store_true", help="one process per node (full loop)")
+    p.add_argument(
+        "--endpoint",
+        metavar="E",
+        help="zenoh endpoint the run listens on (full loop; default: bus.listen of "
+        "config/bus.toml, tcp/127.0.0.1:7447)",
+    )
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress line on stderr (shown on a terminal)"
+    )
     add_serve_argument(p, "serve the live rerun stream on 127.0.0.1:PORT (full loop)")
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     p.add_argument(
@@ -81,13 +91,14 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from swarmstage.config import load_robot_type
+    from swarmstage.progress import Progress
     from swarmstage.shows import load_show
-    from swarmstage.sim import SimOptions, run_ideal
+    from swarmstage.simulation import SimOptions
 
     if args.robots < 1:
         raise SystemExit("swarmstage sim: --robots must be >= 1")
-    if args.loop == "ideal" and (args.processes or args.serve):
-        raise SystemExit("swarmstage sim: --processes and --serve need the full loop")
+    if args.loop == "ideal" and (args.processes or args.serve or args.endpoint):
+        raise SystemExit("swarmstage sim: --processes, --serve and --endpoint need the full loop")
     if args.loop == "full" and args.fail:
         raise SystemExit(
             "swarmstage sim: --fail needs --loop ideal (in the full loop a stopped robot is "
@@ -103,23 +114,28 @@ def run(args: argparse.Namespace) -> int:
         wheel_noise_rel=args.noise,
         realtime=args.realtime,
     )
+    progress = Progress("sim", enabled=False if args.quiet else None)
     try:
         if args.loop == "full":
-            from swarmstage.launch import run_full
+            from swarmstage.backends.sim import run_sim
+            from swarmstage.stack import Stack
 
-            result = run_full(
-                robot,
-                show,
-                args.robots,
+            stack = Stack.for_sim(robot, show, args.robots, seed=args.seed, endpoint=args.endpoint)
+            result = run_sim(
+                stack,
                 options,
-                processes=args.processes,
+                nodes="processes" if args.processes else "threads",
                 record=args.record,
                 serve_port=args.serve,
+                progress=progress,
             )
         else:
-            result = run_ideal(robot, show, args.robots, options)
-    except ValueError as e:
-        raise SystemExit(f"swarmstage sim: {e}") from None
+            from swarmstage.ideal_loop import run_ideal
+
+            result = run_ideal(robot, show, args.robots, options, progress=progress)
+            progress.close()
+    except ValueError as e:  # BusError too: the endpoint in use, named
+        raise SystemExit(f"swarmstage sim: error: {e}") from None
     summary = result.summary()
     summary["show"] = show.show.name
     summary["scale"] = show.scale
@@ -127,9 +143,7 @@ def run(args: argparse.Namespace) -> int:
     if args.trace:
         np.savez_compressed(args.trace, **result.trace)
     if args.summary:
-        with open(args.summary, "w") as f:
-            json.dump(summary, f, indent=2, default=float)
-            f.write("\n")
+        write_summary(args.summary, summary)
     if args.plot:
         from swarmstage.plots import plot_trajectories
 
@@ -138,14 +152,22 @@ def run(args: argparse.Namespace) -> int:
         from swarmstage.record import record_trace
 
         record_trace(args.record, result.trace, show)
-    _print_summary(summary, sys.stdout)
+    print_summary(summary, sys.stdout)
     return 0 if result.completed and result.contacts == 0 else 1
 
 
-def _print_summary(s: dict, out) -> None:
+def write_summary(path: str, summary: dict) -> None:
+    """The --summary JSON file."""
+    with open(path, "w") as f:
+        json.dump(summary, f, indent=2, default=float)
+        f.write("\n")
+
+
+def print_summary(s: dict, out, *, clock: str = "simulated") -> None:
+    """The run's figures as a table (sim and run print the same)."""
     print(
         f"show {s['show']}: {s['robots']} robots, scale {s['scale']:.3f}, "
-        f"{s['sim_time']:.1f} s simulated in {s['wall_time']:.1f} s",
+        f"{s['sim_time']:.1f} s {clock} in {s['wall_time']:.1f} s",
         file=out,
     )
     print(

@@ -1,7 +1,14 @@
-"""The planner node: poses in, commands / goals / patterns out, the show queryable.
+"""The planner node: poses in, commands / goals / patterns / show state out, the show queryable.
 
 In lockstep (simulation) it answers each ClockMsg tick once the poses of that tick's last frame
-have arrived (TickGate); on the lab PC it ticks on the wall clock at the control rate.
+have arrived (TickGate); on the lab PC it ticks on the wall clock at the control rate
+(:meth:`PlannerNode.run_wall_clock`), where a tick whose newest poses are older than
+``pose_timeout`` commands every robot to stand still until poses come again (a dead camera or
+tracker never leaves robots driving on stale poses).
+
+After every change of the show (start, converged, timeout, next, goto, load, stop, finished)
+it publishes its state (the ShowReply a "status" request would get, ``message`` = the reason)
+on ``show/state``: the measurement listener learns there which steps timed out.
 """
 
 from __future__ import annotations
@@ -46,6 +53,9 @@ class PlannerNode:
     start_when_locked: start the show once every robot's ID has been locked (or after
         ``start_timeout`` s of poses, with the robots seen so far).
     load_show: turns a "load" request's text (a show name or TOML text) into a Show.
+    state_path: file where the show step survives a planner restart.
+    pose_timeout: s (wall clock only): older poses stop every robot; None: never.
+    step_timeout: (factor, pad) of the show runner's step timeout (planner.showrun).
     """
 
     def __init__(
@@ -60,12 +70,21 @@ class PlannerNode:
         start_timeout: float = 10.0,
         load_show: Callable[[str], Show] | None = None,
         state_path: str | Path | None = None,
+        pose_timeout: float | None = None,
+        step_timeout: tuple[float, float] = (4.0, 30.0),
     ) -> None:
         self.node = node
         self.robot = robot
         self.ids = np.asarray(ids, np.int64)
         self.planner = Planner(robot, seed=seed, ids=self.ids)
-        self.runner = ShowRunner(show)
+        self.runner = ShowRunner(
+            show,
+            max_speed=robot.max_speed,
+            timeout_factor=step_timeout[0],
+            timeout_pad=step_timeout[1],
+        )
+        self.pose_timeout = pose_timeout
+        self.stale_ticks = 0  # wall-clock ticks whose poses were older than pose_timeout
         self.lockstep = lockstep
         self.start_timeout = start_timeout
         self.load_show = load_show
@@ -89,7 +108,7 @@ class PlannerNode:
         if lockstep:
             node.subscribe(k.clock, ClockMsg, self.on_clock)
         node.serve(k.show, ShowRequest, self.on_show_request)
-        for key in (k.cmd, k.goals, k.patterns):
+        for key in (k.cmd, k.goals, k.patterns, k.show_state):
             node.advertise(key)
 
     def prime(self, show: Show | None) -> float:
@@ -138,6 +157,25 @@ class PlannerNode:
             self.step(due.tick, due.time)
 
     # ----------------------------------------------------------------------------- tick
+    def run_wall_clock(self, stop) -> int:
+        """Tick at the control rate on the wall clock until ``stop`` (a threading.Event) is
+        set, publishing each tick on ``clock`` (the monitor's timeline; monotonic time,
+        docs/architecture.md section 2). Returns the number of ticks."""
+        period = self.robot.control_period
+        self.node.advertise(self.node.keys.clock)
+
+        def on_tick(tick: int, now: float) -> None:
+            self.node.drain()  # after an overrun the tick starts at once: take the newest poses
+            timeout = self.pose_timeout
+            if timeout is not None and self.first_stamp is not None:
+                if now - self.last_stamp > timeout:
+                    self.valid[:] = False  # no fresh poses: every robot stands still
+                    self.stale_ticks += 1
+            self.step(tick, now)
+            self.node.publish(self.node.keys.clock, ClockMsg(tick, now, period))
+
+        return self.node.spin_periodic(period, on_tick, stop)
+
     def step(self, tick: int, stamp: float) -> Commands:
         """One control tick on the latest poses; publishes commands (and goals, patterns)."""
         t0 = time.perf_counter()
@@ -206,6 +244,7 @@ class PlannerNode:
             self.node.keys.patterns,
             PatternsMsg(tick, change.step if change.step >= 0 else NO_STEP, outlines),
         )
+        self.node.publish(self.node.keys.show_state, self.status(message=change.reason))
 
     def _publish_goals(self, tick: int, stamp: float, step: int, cmds: Commands) -> None:
         goals = self.planner.goals
@@ -237,6 +276,7 @@ class PlannerNode:
                 self.runner.stop()
                 self.planner.stop()
                 self.stop_now()
+                self.node.publish(self.node.keys.show_state, self.status(message="stop"))
             elif req.command == "load":
                 if self.load_show is None:
                     raise ValueError("this planner cannot load shows")

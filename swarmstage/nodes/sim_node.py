@@ -1,11 +1,15 @@
 """The simulator node: the world, the simulated camera, the robots' firmware behind a pty, and
-the lockstep clock (DESIGN 7).
+the lockstep clock (docs/architecture.md section 7). It simulates, and measures nothing: the
+measurement listener (swarmstage.nodes.measure_node) does that on the true poses it publishes.
 
-One control tick k (period dt, camera at ``fps``, so ``fps * dt`` frames per tick):
-publish the clock tick with the last frame published; wait for the planner's commands of tick k
-on the bus and for their SSR1 bytes to reach the firmware through the pty (both bounded waits,
-counted when missed); apply the firmware's wheel speeds; advance the world frame by frame,
-rendering and publishing each camera frame. The firmware's watchdog runs on simulated time.
+One control tick k (period dt, camera at ``fps``, so ``fps * dt`` frames per tick): apply the
+scheduled events (perturbations); publish the true poses of tick k on ``sim/truth`` (SSPO, the
+frame field = k, valid = not failed); publish the clock tick with the last frame published;
+wait for the planner's commands of tick k on the bus and for their SSR1 bytes to reach the
+firmware through the pty (both bounded waits, counted when missed); apply the firmware's wheel
+speeds; advance the world frame by frame, rendering and publishing each camera frame. The
+firmware's watchdog runs on simulated time. The run ends when the planner announces the end
+of the show (an empty step on ``patterns``), at ``options.duration`` or at ``max_time``.
 """
 
 from __future__ import annotations
@@ -22,19 +26,10 @@ from simrobots.camera import SimCamera
 from simrobots.firmware import FirmwareBank, StreamHost
 from simrobots.world import World
 from swarmstage.bus import AliveWatcher
-from swarmstage.ids import rows_of
 from swarmstage.lockstep import LockstepClock
-from swarmstage.messages import (
-    NO_STEP,
-    ClockMsg,
-    FrameMsg,
-    GoalsMsg,
-    PatternsMsg,
-    ShowReply,
-    ShowRequest,
-)
-from swarmstage.node import Node, request
-from swarmstage.sim import Events, Meter, SimOptions, TraceRecorder
+from swarmstage.messages import NO_STEP, ClockMsg, FrameMsg, GoalsMsg, PatternsMsg, PosesMsg
+from swarmstage.node import Node
+from swarmstage.simulation import Events, SimOptions
 
 log = logging.getLogger(__name__)
 
@@ -64,8 +59,9 @@ class SimNode:
     """Args:
     node: the bus node. robot: robot type. world: the simulated world (fleet order).
     camera: renders frames of the world. ids, addresses: (n,) fleet ids and radio addresses.
-    show_steps: the show's step names (for the summary). options: duration, events, realtime.
-    lockstep_timeout: wall seconds to wait for a tick's commands before counting it missed.
+    options: duration, events, realtime. lockstep_timeout: wall seconds to wait for a tick's
+    commands before counting it missed. The events applied are in ``events_applied``:
+    (kind, time s, robot ids).
     """
 
     def __init__(
@@ -77,7 +73,6 @@ class SimNode:
         ids: np.ndarray,
         addresses: np.ndarray,
         *,
-        show_steps: tuple[str, ...],
         options: SimOptions,
         arena_half: np.ndarray,
         rng: np.random.Generator,
@@ -93,7 +88,6 @@ class SimNode:
         self.camera = camera
         self.ids = np.asarray(ids, np.int64)
         self.addresses = np.asarray(addresses, np.int64)
-        self.show_steps = show_steps
         self.options = options
         self.arena_half = arena_half
         self.rng = rng
@@ -117,9 +111,9 @@ class SimNode:
             timeout=lockstep_timeout,
             realtime=options.realtime,
         )
-        self.meter = Meter(world, robot)
-        self.trace = TraceRecorder(self.ids, world.radii)
         self.events = Events(options, self.ids)
+        self.events_applied: list[tuple[str, float, list[int]]] = []
+        self.last_tick = -1  # the last tick simulated
         self.goals: dict[int, GoalsMsg] = {}
         self.radio_missed = 0
         self.missed_ticks: list[int] = []  # ticks whose commands did not come in time
@@ -136,6 +130,7 @@ class SimNode:
         node.subscribe(node.keys.goals, GoalsMsg, self._on_goals)
         node.subscribe(node.keys.patterns, PatternsMsg, self._on_patterns)
         node.advertise(node.keys.frame, drop_when_congested=False)
+        node.advertise(node.keys.truth)
 
     def _now(self) -> float:
         return self.world.time
@@ -157,6 +152,20 @@ class SimNode:
         return self.dongle.path
 
     # ----------------------------------------------------------------------------- loop
+    def publish_truth(self, tick: int) -> None:
+        """The true poses at the start of ``tick`` for the measurement listener."""
+        world = self.world
+        n = world.n
+        self.node.publish(
+            self.node.keys.truth,
+            PosesMsg(
+                tick, world.time, self.ids, world.poses, np.zeros(n), world.alive, np.ones(n, bool)
+            ),
+        )
+
+    def _record_event(self, kind: str, t: float, robots: list[int]) -> None:
+        self.events_applied.append((kind, t, list(robots)))
+
     def publish_frame(self) -> None:
         self.frame += 1
         image = self.camera.render(self.world.poses, self.world.time)
@@ -184,23 +193,24 @@ class SimNode:
         finally:
             self.alive.close()
             self.alive = None
-        self.meter.close()
 
     def _loop(self, max_time: float | None, on_tick) -> None:
         world = self.world
         dt = self.robot.control_period
         active = np.ones(world.n, bool)
-        step_started: float | None = None
-        current_step = NO_STEP
-        timeout: float | None = None
         while not self.finished:
             t = world.time
             if self.options.duration is not None and t >= self.options.duration - 1e-9:
                 break
             if max_time is not None and t >= max_time:
                 break
-            self.events.apply(t, world, self.arena_half, self.rng, self.robot, active, self.meter)
+            events = self.events
+            events.apply(
+                t, world, self.arena_half, self.rng, self.robot, active, self._record_event
+            )
             tick = self.clock.tick
+            self.publish_truth(tick)
+            self.last_tick = tick
             if on_tick is not None:
                 on_tick(tick, t)
             wall0 = time.perf_counter()
@@ -209,6 +219,10 @@ class SimNode:
             planner_up = self.alive is None or "planner" in self.alive.alive
             if len(self.frame_at) < 100_000:  # the latency benchmark's start points; bounded
                 self.frame_at[tick] = self.last_published_at
+            if tick > 0:
+                # frames that reached the robots outside any tick (the radio's operator-stop
+                # frames) do not count for this one
+                self._radio_expected = max(self._radio_expected, self.bank.parser.frames)
             cmds = self.clock.step(self.last_published, None if planner_up else 0.0)
             if cmds is None:
                 self.missed_ticks.append(tick)
@@ -228,35 +242,9 @@ class SimNode:
                     self.goals_missed += 1
             self.bank.tick(world.time)
             world.set_wheel_steps(*self.bank.wheel_steps(self.addresses.tolist()).T)
-            goals = self.goals.pop(tick, None)
+            self.goals.pop(tick, None)
             for old in [k for k in self.goals if k < tick]:
                 del self.goals[old]
-            goal_xy = self._assigned(goals)
-            w = cmds.w if cmds is not None else np.zeros(world.n)
-            if goals is not None and goals.step != NO_STEP:
-                if goals.step != current_step:
-                    current_step, step_started, timeout = goals.step, t, None
-                name = self.show_steps[goals.step] if goals.step < len(self.show_steps) else ""
-                self.meter.tick(t, goals.step, name, goal_xy, self._in_fleet_order(cmds, w))
-                if timeout is None and self.meter.bound > 0:
-                    timeout = (
-                        self.options.step_timeout_factor * self.meter.bound
-                        + self.options.step_timeout_pad
-                    )
-                if timeout is not None and t - step_started > timeout:
-                    self.meter.stuck()
-                    self._request("next")
-                    timeout = math.inf
-            v = cmds.v if cmds is not None else np.zeros(world.n)
-            self.trace.add(
-                t,
-                world.poses,
-                goal_xy,
-                self._in_fleet_order(cmds, v),
-                self._in_fleet_order(cmds, w),
-                current_step,
-                world.alive,
-            )
             if self.monitor is not None:
                 self._log(tick, t)
             for _ in range(self.frames_per_tick):
@@ -302,38 +290,6 @@ class SimNode:
                 return predicate()
             self.node.spin_once(0.001)
         return True
-
-    def _in_fleet_order(self, cmds, values: np.ndarray) -> np.ndarray:
-        if cmds is None:
-            return np.zeros(self.world.n)
-        out = np.zeros(self.world.n)
-        rows = rows_of(self.ids, cmds.ids)
-        ok = rows >= 0
-        out[rows[ok]] = np.asarray(values)[ok]
-        return out
-
-    def _assigned(self, goals: GoalsMsg | None) -> np.ndarray:
-        """(n, 2) each robot's assigned goal in fleet order, NaN where none."""
-        out = np.full((self.world.n, 2), np.nan)
-        if goals is None or goals.step == NO_STEP or goals.positions.shape[0] == 0:
-            return out
-        rows = rows_of(self.ids, goals.ids)
-        has = (goals.assignment >= 0) & (rows >= 0)
-        out[rows[has]] = goals.positions[goals.assignment[has]]
-        return out
-
-    def _request(self, command: str) -> ShowReply | None:
-        try:
-            return request(
-                self.node.session,
-                self.node.keys.show,
-                ShowRequest(command),
-                ShowReply,
-                timeout=2.0,
-            )
-        except Exception as e:  # noqa: BLE001 - the run goes on; the reason is logged
-            log.warning("show %s request failed: %s", command, e)
-            return None
 
     def _log(self, tick: int, t: float) -> None:
         """Per-stage timings as time series: the loop latency measured here, and whatever the

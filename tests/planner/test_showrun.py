@@ -49,3 +49,37 @@ def test_operator_commands():
     assert r.next(3.0).reason == "finished"
     r.load(_show(), 4.0)
     assert (r.state, r.step) == ("moving", 0)
+
+
+def test_a_step_times_out_after_factor_times_bound_plus_pad():
+    # bound = 0.5 m / 0.1 m/s = 5 s at the step's first tick with goals; timeout 2 x 5 + 1 s
+    r = ShowRunner(_show(), max_speed=0.1, timeout_factor=2.0, timeout_pad=1.0)
+    r.start(10.0)
+    has = np.ones(2, bool)
+    far = np.array([0.5, 0.2])
+    assert r.update(10.0, far, has) is None
+    assert r.bound == pytest.approx(5.0) and r.timeout == pytest.approx(11.0)
+    assert r.update(21.0, far, has) is None  # not beyond the timeout yet
+    change = r.update(21.1, far, has)
+    assert (change.step, change.reason) == (1, "timeout") and r.timed_out == [0]
+    # the next step's bound is its own, measured at its first tick: 0.3 m -> 3 s, timeout 7 s
+    assert r.bound is None
+    assert r.update(21.2, np.array([0.3, 0.1]), has) is None
+    assert r.timeout == pytest.approx(7.0)
+    change = r.update(28.3, np.array([0.3, 0.1]), has)
+    # the last step timing out ends the show with that reason
+    assert (change.step, change.reason) == (-1, "timeout") and r.state == "finished"
+    assert r.timed_out == [0, 1]
+
+
+def test_no_timeout_without_a_speed_or_while_stopped():
+    r = ShowRunner(_show())
+    r.start(0.0)
+    assert r.update(1e6, np.ones(2), np.ones(2, bool)) is None and r.timeout is None
+    r = ShowRunner(_show(), max_speed=0.1, timeout_factor=1.0, timeout_pad=0.0)
+    r.start(0.0)
+    r.update(0.0, np.ones(2), np.ones(2, bool))
+    r.stop()
+    assert r.update(100.0, np.ones(2), np.ones(2, bool)) is None and r.timed_out == []
+    with pytest.raises(ValueError, match="max_speed"):
+        ShowRunner(_show(), max_speed=0.0)

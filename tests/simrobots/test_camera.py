@@ -218,7 +218,7 @@ def test_led_brightness_jitter(model):
 
 def test_noise_bank_keeps_the_noise_statistics_and_varies_per_frame():
     from swarmstage.config import load_arena
-    from swarmstage.launch import fleet_for
+    from swarmstage.stack import fleet_for
 
     camera = load_arena().camera
     cam = SimCamera.from_config(camera, fleet_for(3), seed=4, noise_bank=4, noise_sigma=3.0)

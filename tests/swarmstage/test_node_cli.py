@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from swarmstage.bus import loopback_endpoint
-from tests.swarmstage.test_full_loop import rrd_rows
+from tests.swarmstage.backends.test_sim_backend import rrd_rows
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -114,7 +114,7 @@ def test_bad_codebook_is_a_clear_error(recording, tmp_path, capsys):
 
 
 def test_replay_record_logs_frames_and_the_dry_planner(recording, tmp_path, capsys):
-    from tests.swarmstage.test_full_loop import rrd_rows
+    from tests.swarmstage.backends.test_sim_backend import rrd_rows
 
     root, fleet, rec, poses = recording
     out = tmp_path / "replay.rrd"

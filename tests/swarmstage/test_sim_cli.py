@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from swarmstage.cli import main
-from tests.swarmstage.test_full_loop import rrd_rows
+from tests.swarmstage.backends.test_sim_backend import rrd_rows
 
 
 def test_sim_ideal_writes_trace_summary_plot_record(tmp_path, capsys):

@@ -1,5 +1,7 @@
-"""The full loop in simulation: SimCamera frames over zenoh, the tracker's poses, the planner's
-commands as SSR1 bytes through a pty to the firmware emulators, lockstep on simulated time."""
+"""The sim backend (the full loop): SimCamera frames over zenoh, the tracker's poses, the
+planner's commands as SSR1 bytes through a pty to the firmware emulators, lockstep on simulated
+time, the figures measured by the listener on the true poses. Every run listens on a free
+port."""
 
 from __future__ import annotations
 
@@ -13,13 +15,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarmstage.launch import Stack, run_full, run_sim_node
+from swarmstage.backends.sim import run_full, run_sim
+from swarmstage.bus import loopback_endpoint
+from swarmstage.ideal_loop import run_ideal
 from swarmstage.messages import ShowReply, ShowRequest
 from swarmstage.node import request
 from swarmstage.shows import load_show
-from swarmstage.sim import SimOptions, run_ideal
+from swarmstage.simulation import SimOptions
+from swarmstage.stack import Stack
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
+
+
+def free_stack(robot, show, robots: int, seed: int) -> Stack:
+    """A sim stack listening on a free loopback port."""
+    return Stack.for_sim(robot, show, robots, seed=seed, endpoint=loopback_endpoint())
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +56,7 @@ def _check_against_ideal(result, ideal):
 
 
 def test_full_loop_paper_show(epuck, paper10, ideal10):
-    result = run_full(epuck, paper10, 10, SimOptions(seed=1))
+    result = run_full(epuck, paper10, 10, SimOptions(seed=1), endpoint=loopback_endpoint())
     _check_against_ideal(result, ideal10)
     # faster than real time, and every tick's commands went through the radio
     assert result.sim_time > result.wall_time
@@ -56,7 +66,15 @@ def test_full_loop_paper_show(epuck, paper10, ideal10):
 
 
 def test_full_loop_node_processes(epuck, paper10, ideal10, tmp_path):
-    result = run_full(epuck, paper10, 10, SimOptions(seed=1), processes=True, log_dir=tmp_path)
+    result = run_full(
+        epuck,
+        paper10,
+        10,
+        SimOptions(seed=1),
+        processes=True,
+        log_dir=tmp_path,
+        endpoint=loopback_endpoint(),
+    )
     logs = {p.name: p.read_text()[-2000:] for p in tmp_path.glob("*.log")}
     assert result.completed, logs
     _check_against_ideal(result, ideal10)
@@ -71,22 +89,22 @@ def _displacement_per_tick(trace, start: float, end: float) -> float:
 def test_planner_killed_and_restarted(epuck, paper10, tmp_path):
     """The planner dies mid-show: the firmware watchdog stops every robot within 0.5 s; a new
     planner picks the show up at the step it had reached and the robots re-form, no contact."""
-    stack = Stack.build(epuck, paper10, 10, SimOptions(seed=2))
+    stack = free_stack(epuck, paper10, 10, seed=2)
     stack.planner_state = str(tmp_path / "planner-state.json")
     events: dict[str, float] = {}
 
     def hook(ctx, tick: int, t: float) -> None:
-        steps = ctx.sim.trace.rows["step"]
+        steps = ctx.measure.trace.rows["step"]  # the listener's, a tick or two behind
         # mid-show, mid-transition: 1.5 s into the second step the robots are on their way
         if "kill" not in events and len(steps) > 15 and steps[-1] == 1 and steps[-15] == 0:
             ctx.thread("planner").join()  # its session closes: gone from the bus
             events["kill"] = t
             events["kill_tick"] = tick
         elif "kill" in events and "restart" not in events and tick == events["kill_tick"] + 25:
-            ctx.restart("planner", stack.planner_node).ready.wait(30)
+            ctx.restart("planner").ready.wait(30)
             events["restart"] = t
 
-    result = run_sim_node(stack, local=True, on_tick=hook)
+    result = run_sim(stack, SimOptions(seed=2), on_tick=hook)
     assert result.contacts == 0 and result.wheel_limit_breaches == 0
     assert result.completed
     lock = result.extra["lockstep"]
@@ -104,7 +122,7 @@ def test_planner_killed_and_restarted(epuck, paper10, tmp_path):
 
 
 def test_operator_stop_halts_within_one_tick(epuck, paper10):
-    stack = Stack.build(epuck, paper10, 10, SimOptions(seed=3, duration=30.0))
+    stack = free_stack(epuck, paper10, 10, seed=3)
     replies: dict[str, ShowReply] = {}
     times: dict[str, float] = {}
 
@@ -117,7 +135,7 @@ def test_operator_stop_halts_within_one_tick(epuck, paper10):
             replies["next"] = request(session, stack.keys.show, ShowRequest("next"), ShowReply)
             times["next"] = t
 
-    result = run_sim_node(stack, local=True, on_tick=hook)
+    result = run_sim(stack, SimOptions(seed=3, duration=30.0), on_tick=hook)
     assert replies["stop"].ok and replies["stop"].state == "stopped"
     assert replies["next"].ok and replies["next"].state == "moving"
     trace = result.trace
@@ -169,14 +187,14 @@ for frame, stamp, rows in got:
 def test_outside_client_reads_poses_of_a_running_simulation(epuck, tmp_path):
     """A separate process using only zenoh and the README's byte layout decodes the poses."""
     show = load_show("paper", robots=4)
-    stack = Stack.build(epuck, show, 4, SimOptions(seed=4, duration=6.0))
+    stack = free_stack(epuck, show, 4, seed=4)
     script = tmp_path / "client.py"
     script.write_text(EXTERNAL_CLIENT)
     published = []
     result_box = {}
 
     def sim() -> None:
-        result_box["result"] = run_sim_node(stack, local=True)
+        result_box["result"] = run_sim(stack, SimOptions(seed=4, duration=6.0))
 
     env = dict(os.environ, PYTHONPATH="")
     # the sim listens on stack.endpoint; start it first, then the client connects to it
@@ -222,7 +240,14 @@ def rrd_rows(path: Path) -> dict[str, int]:
 def test_record_has_robots_goals_frames_timings(epuck, tmp_path):
     show = load_show("paper", robots=4)
     path = tmp_path / "run.rrd"
-    result = run_full(epuck, show, 4, SimOptions(seed=5, duration=5.0), record=str(path))
+    result = run_full(
+        epuck,
+        show,
+        4,
+        SimOptions(seed=5, duration=5.0),
+        record=str(path),
+        endpoint=loopback_endpoint(),
+    )
     assert result.sim_time >= 5.0 - 1e-9
     rows = rrd_rows(path)
     for name in (
@@ -240,7 +265,7 @@ def test_record_has_robots_goals_frames_timings(epuck, tmp_path):
 
 
 def test_scaled_arena_camera_keeps_pixels_per_metre():
-    from swarmstage.launch import camera_for
+    from swarmstage.stack import camera_for
     from tracker.camera_model import CameraModel
 
     small, big = load_show("paper", robots=10), load_show("paper", robots=50)
@@ -256,18 +281,19 @@ def test_scaled_arena_camera_keeps_pixels_per_metre():
     assert np.all((corners >= 0) & (corners < [b.width, b.height]))
 
 
+@pytest.mark.slow
 @pytest.mark.skipif("not config.getoption('--campaign')")
 def test_full_loop_fifty_robots(epuck):
     show = load_show("paper", robots=50)
     ideal = run_ideal(epuck, show, 50, SimOptions(seed=50))
-    result = run_full(epuck, show, 50, SimOptions(seed=50))
+    result = run_full(epuck, show, 50, SimOptions(seed=50), endpoint=loopback_endpoint())
     _check_against_ideal(result, ideal)
 
 
 def test_full_loop_is_reproducible_for_a_seed(epuck):
     show = load_show("paper", robots=4)
-    a = run_full(epuck, show, 4, SimOptions(seed=8, duration=4.0))
-    b = run_full(epuck, show, 4, SimOptions(seed=8, duration=4.0))
+    a = run_full(epuck, show, 4, SimOptions(seed=8, duration=4.0), endpoint=loopback_endpoint())
+    b = run_full(epuck, show, 4, SimOptions(seed=8, duration=4.0), endpoint=loopback_endpoint())
     assert a.extra["lockstep"]["missed"] == b.extra["lockstep"]["missed"] == 0
     np.testing.assert_array_equal(a.trace["pose"], b.trace["pose"])
     np.testing.assert_array_equal(a.trace["cmd"], b.trace["cmd"])
@@ -275,7 +301,8 @@ def test_full_loop_is_reproducible_for_a_seed(epuck):
 
 def test_realtime_paces_to_the_wall_clock(epuck):
     show = load_show("paper", robots=4)
-    result = run_full(epuck, show, 4, SimOptions(seed=9, duration=1.5, realtime=True))
+    options = SimOptions(seed=9, duration=1.5, realtime=True)
+    result = run_full(epuck, show, 4, options, endpoint=loopback_endpoint())
     # never ahead of the wall clock (a lower bound only: a loaded machine may lag behind)
     assert result.wall_time >= result.sim_time - 0.15
     ideal = run_ideal(epuck, show, 4, SimOptions(seed=9, duration=1.0, realtime=True))

@@ -1,7 +1,7 @@
-"""The lab run (`swarmstage run --config`): the real stack on threads or processes (camera node
-playing a recording of the 10-robot fleet, tracker, planner on the wall clock, radio writing
-SSR1 to a pty whose other side is the robots' firmware, in a process of its own), the operator
-stop measured at the robots, shutdown, the camera node, config errors."""
+"""The lab backend (`swarmstage run --config`): the one stack on threads or processes (camera
+node playing a recording of the 10-robot fleet, tracker, planner on the wall clock, radio
+writing SSR1 to a pty whose other side is the robots' firmware, in a process of its own), the
+operator stop measured at the robots, shutdown, the summary measured on tracked poses."""
 
 from __future__ import annotations
 
@@ -14,22 +14,22 @@ import threading
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
 from radio.ssr1 import FLAG_STOP
 from simrobots.camera import SimCamera
 from simrobots.recording import write_recording
-from swarmstage.bus import AliveWatcher, free_port, keys, loopback_endpoint, open_session
+from swarmstage.backends.lab import LabRun, run_lab
+from swarmstage.bus import AliveWatcher, free_port, open_session
 from swarmstage.cli import main
-from swarmstage.config import BusConfig, ConfigError, load_arena, load_fleet
-from swarmstage.lab import LabRun, load_lab, run_lab
-from swarmstage.messages import FrameMsg, ShowReply, ShowRequest
-from swarmstage.node import Node, request
-from tracker.frames import Frame, RecordingSource, png_name
+from swarmstage.config import load_arena, load_fleet
+from swarmstage.lab_config import load_lab
+from swarmstage.messages import ShowReply, ShowRequest
+from swarmstage.node import request
+from tracker.frames import Frame
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 FPS = 30.0
 # 48 frames = 1.6 s = two cycles of the fleet's 12-bit codes at 15 bit/s: with no clock drift
 # the recording loops seamlessly (the LED codes carry on across the seam).
@@ -355,14 +355,14 @@ def test_all_stop_over_a_dead_link_is_reported(recording, tmp_path, caplog):
 
 
 def _node_processes(lab: Path) -> list[int]:
-    """Pids of `swarmstage run --config LAB --node ...` processes still running."""
+    """Pids of `swarmstage node NAME --config LAB` processes still running."""
     pids = []
     for d in Path("/proc").iterdir():
         try:
             cmd = (d / "cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if str(lab).encode() in cmd and b"--node" in cmd:
+        if str(lab).encode() in cmd and b"node" in cmd:
             pids.append(int(d.name))
     return pids
 
@@ -434,183 +434,3 @@ def test_show_command_without_a_run(tmp_path, capsys):
     assert main(["show", "goto", "x"]) == 2
     assert "step must be an integer" in capsys.readouterr().err
     assert main(["show", "stop", "now"]) == 2
-
-
-# ------------------------------------------------------------------------------ camera node
-def _small_recording(path: Path, n: int = 10, size=(64, 48)) -> Path:
-    rng = np.random.default_rng(0)
-    frames = [
-        Frame(k, 100.0 + k / 20.0, rng.integers(0, 255, size[::-1], dtype=np.uint8))
-        for k in range(n)
-    ]
-    return write_recording(path, frames)
-
-
-def _collect(bus: BusConfig, endpoint: str, k, build, run_for: float):
-    """Run a CameraNode on a listening session; collect the frames another session gets."""
-    got: list[FrameMsg] = []
-    with open_session(bus, "listen", endpoint) as s1, open_session(bus, "connect", endpoint) as s2:
-        sub = s2.declare_subscriber(k.frame, lambda smp: got.append(FrameMsg.decode(
-            smp.payload.to_bytes())))  # fmt: skip
-        node = Node("camera", s1, k)
-        assert node.wait_matched(k.frame, 5.0)
-        cam = build(node)
-        stop = threading.Event()
-        t = threading.Thread(target=cam.run, args=(stop,))
-        t0 = time.monotonic()
-        t.start()
-        t.join(run_for)
-        stop.set()
-        t.join(5)
-        time.sleep(0.1)
-        sub.undeclare()
-        node.close()
-    return cam, got, t0
-
-
-def test_camera_node_paces_a_recording_and_skips_bad_frames(tmp_path):
-    from swarmstage.nodes.camera_node import CameraNode
-
-    rec = _small_recording(tmp_path / "rec")
-    (rec / png_name(3)).write_bytes(b"not a png")  # unreadable: the source skips it
-    cv2.imwrite(str(rec / png_name(5)), np.zeros((10, 10), np.uint8))  # wrong size
-    bus, endpoint, k = BusConfig(), loopback_endpoint(free_port()), keys("labtest")
-
-    def build(node):
-        cam = CameraNode(node, RecordingSource(rec), width=64, height=48)
-        # frames the node itself refuses (a live camera's driver can hand these): not published
-        assert not cam.publish(Frame(90, 1.0, np.zeros((48, 64, 3), np.uint8)))  # colour
-        assert not cam.publish(Frame(91, 1.0, np.zeros((48, 63), np.uint8)))  # wrong size
-        assert not cam.publish(Frame(92, 1.0, np.zeros((48, 64), np.float32)))  # not uint8
-        return cam
-
-    cam, got, t0 = _collect(bus, endpoint, k, build, 5.0)
-    assert cam.ended.is_set()
-    assert [m.frame for m in got] == [0, 1, 2, 4, 6, 7, 8, 9]
-    assert cam.published == 8 and cam.bad == 3 and cam.source.skipped == 2
-    stamps = np.array([m.stamp for m in got])
-    # monotonic clock, the recording's own intervals (20 fps) exactly
-    assert t0 - 0.5 < stamps[0] < t0 + 1.0
-    np.testing.assert_allclose(np.diff(stamps), np.diff([0, 1, 2, 4, 6, 7, 8, 9]) / 20.0, atol=1e-9)
-    assert stamps[-1] <= time.monotonic()
-
-
-def test_camera_node_loops_a_recording(tmp_path):
-    from swarmstage.nodes.camera_node import CameraNode
-
-    rec = _small_recording(tmp_path / "rec", n=4)
-    bus, endpoint, k = BusConfig(), loopback_endpoint(free_port()), keys("labtest")
-
-    def build(node):
-        return CameraNode(node, RecordingSource(rec), width=64, height=48, loop=True)
-
-    cam, got, _ = _collect(bus, endpoint, k, build, 0.9)
-    frames = [m.frame for m in got]
-    assert cam.loops >= 3 and frames[:12] == list(range(12))
-    np.testing.assert_allclose(np.diff([m.stamp for m in got]), 0.05, atol=1e-9)
-    first = got[0].image
-    assert np.array_equal(got[4].image, first) and np.array_equal(got[8].image, first)
-
-
-def test_camera_node_live_source_stamps_and_sizes(tmp_path):
-    """A LiveCameraSource (cv2.VideoCapture; a video file stands in for the device): the
-    grabber's monotonic stamps go out; a camera of the wrong size delivers nothing."""
-    from swarmstage.nodes.camera_node import CameraNode
-    from tracker.frames import LiveCameraSource
-
-    rng = np.random.default_rng(1)
-    frames = [Frame(k, k / 30.0, rng.integers(0, 255, (48, 64), dtype=np.uint8)) for k in range(8)]
-    video = write_recording(tmp_path / "cam.mkv", frames, video=True)
-    bus, endpoint, k = BusConfig(), loopback_endpoint(free_port()), keys("labtest")
-
-    def build(node):
-        return CameraNode(
-            node, LiveCameraSource(str(video), width=64, height=48, fps=30), width=64, height=48
-        )
-
-    cam, got, t0 = _collect(bus, endpoint, k, build, 5.0)
-    assert cam.ended.is_set() and cam.published == len(got) >= 1
-    stamps = np.array([m.stamp for m in got])
-    assert np.all(np.diff(stamps) > 0) and t0 - 0.5 < stamps[0] <= stamps[-1] <= time.monotonic()
-    assert all(np.array_equal(m.image, frames[m.frame].image) for m in got)
-
-    def build_wrong(node):
-        return CameraNode(
-            node, LiveCameraSource(str(video), width=640, height=480, fps=30), width=640, height=480
-        )
-
-    cam, got, _ = _collect(bus, loopback_endpoint(free_port()), k, build_wrong, 5.0)
-    assert got == [] and cam.source.skipped == 8
-
-
-# ------------------------------------------------------------------------------ config
-def _lab_text(tmp_path: Path, recording: Path, **sections: str) -> Path:
-    base = {
-        "lab": 'show = "paper"',
-        "camera": f'source = "{recording}"',
-        "radio": 'port = "loop://"',
-    }
-    base.update(sections)
-    text = "".join(f"[{name}]\n{body}\n" for name, body in base.items() if body is not None)
-    path = tmp_path / "lab.toml"
-    path.write_text(text)
-    return path
-
-
-@pytest.mark.parametrize(
-    "sections, key, words",
-    [
-        ({"camera": "loop = true"}, "camera.source", "missing"),
-        ({"radio": ""}, "radio.port", "missing"),
-        ({"lab": "seed = 1"}, "lab.show", "missing"),
-        ({"lab": 'show = "no_such_show"'}, "lab.show", "no such show"),
-        ({"camera": 'source = "nowhere/rec"'}, "camera.source", "not found"),
-        ({"camera": 'source = "camera:x"'}, "camera.source", "camera:N"),
-        ({"camera": 'source = "/dev/video99"'}, "camera.source", "no such camera device"),
-        ({"camera": 'source = "camera:0"\nloop = true'}, "camera.loop", "only a recording"),
-        ({"lab": 'show = "paper"\nfleet = "missing.toml"'}, "lab.fleet", "file not found"),
-        ({"lab": 'show = "paper"\npose_timeout = 0.05'}, "lab.pose_timeout", "control period"),
-        ({"lab": 'show = "paper"\nrobot_type = "tank"'}, "lab.robot_type", "fleet's robots"),
-        ({"lab": 'show = "paper"\ncolour = 1'}, "lab.colour", "unknown key"),
-        ({"monitor": "serve = 70000"}, "monitor.serve", "1..65535"),
-        ({"lab": 'show = "paper"\nprocesses = ["radio"]'}, "lab.processes", "node names"),
-    ],
-)
-def test_config_errors_name_file_and_key(recording, tmp_path, sections, key, words):
-    path = _lab_text(tmp_path, recording, **sections)
-    with pytest.raises(ConfigError) as e:
-        load_lab(path)
-    assert str(e.value).startswith(f"{path}: {key}: "), str(e.value)
-    assert words in str(e.value)
-
-
-def test_config_recording_of_the_wrong_size(tmp_path):
-    rec = _small_recording(tmp_path / "small")
-    path = _lab_text(tmp_path, rec)
-    with pytest.raises(ConfigError, match=r"camera\.source: .*64x48 px, the arena's camera is "):
-        load_lab(path)
-
-
-def test_config_relative_paths_and_defaults(recording, tmp_path):
-    (tmp_path / "rec").symlink_to(recording)
-    path = _lab_text(tmp_path, recording, camera='source = "rec"\nexposure = 20')
-    cfg = load_lab(path)
-    assert cfg.camera_source == str(tmp_path / "rec") and not cfg.live
-    assert cfg.exposure == 20.0 and cfg.radio.port == "loop://"
-    assert cfg.radio.baud == 921600  # the built-in radio.toml under the override
-    assert len(cfg.fleet.robots) == 10 and cfg.robot.name == "epuck"
-    assert cfg.show.show.name == "paper" and cfg.keys.show == "swarmstage/arena0/show"
-    assert cfg.record is None and cfg.serve is None
-
-
-def test_example_lab_config_loads():
-    cfg = load_lab(ROOT / "config" / "lab.toml")
-    assert cfg.camera_source == "camera:0" and cfg.live
-    assert cfg.radio.port == "/dev/ttyUSB0" and cfg.bus.listen == "tcp/127.0.0.1:7447"
-
-
-def test_cli_run_config_error(recording, tmp_path, capsys):
-    path = _lab_text(tmp_path, recording, lab='show = "no_such_show"')
-    assert main(["run", "--config", str(path)]) == 2
-    err = capsys.readouterr().err
-    assert f"{path}: lab.show: " in err and "no such show" in err

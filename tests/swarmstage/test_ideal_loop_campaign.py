@@ -10,8 +10,9 @@ from planner import patterns as P
 from planner.goals import CapacityError, generate_goals
 from planner.show import Show, Step
 from swarmstage.config import config_dir, load_arena
+from swarmstage.ideal_loop import run_ideal
 from swarmstage.shows import LoadedShow
-from swarmstage.sim import SimOptions, run_ideal
+from swarmstage.simulation import SimOptions
 
 KINDS = ("disk", "ring", "polygon", "polyline", "star", "rectangle", "svg", "image")
 MIN_SPACING = 0.11  # e-puck diameter + 2 eps_max, m

@@ -9,8 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from swarmstage.ideal_loop import run_ideal
 from swarmstage.shows import load_show
-from swarmstage.sim import SimOptions, run_ideal
+from swarmstage.simulation import SimOptions
 
 
 def _check_run(result, *, bound_factor=2.0, pad=2.0):

@@ -1,0 +1,252 @@
+"""The sim backend (``swarmstage sim``, the full loop): the stack's nodes around a simulator.
+
+The simulator (swarmstage.nodes.sim_node.SimNode, on the run's listening session) renders the
+camera frames onto the bus, plays the robots' firmware behind a pty that the radio node writes
+SSR1 to, publishes the true poses on ``sim/truth`` and drives the lockstep clock on simulated
+time (docs/architecture.md section 7). The tracker, planner and radio are the stack's, on
+threads of this process or as ``swarmstage node`` processes; the measurement listener runs here
+and measures on the truth, and the world's referee (100 Hz) gives the contacts.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmstage.measure import Referee, RunResult
+from swarmstage.node import Node
+from swarmstage.progress import Progress
+from swarmstage.runner import NodeThread, Run
+from swarmstage.simulation import SimOptions, make_world
+from swarmstage.stack import Stack
+
+log = logging.getLogger(__name__)
+
+LOOP_NODES = ("tracker", "planner", "radio")  # the nodes the lockstep clock waits for
+WHERE = ("threads", "processes", "elsewhere")
+
+
+@dataclass
+class SimContext:
+    """What an ``on_tick`` hook may touch: the stack, the simulator, the run (its threads and
+    processes) and the measurement listener; tests stop and restart nodes through it."""
+
+    stack: Stack
+    sim: Any
+    run: Run
+
+    @property
+    def measure(self) -> Any:
+        return self.run.core("measure")
+
+    def thread(self, name: str) -> NodeThread:
+        return self.run.threads[name]
+
+    def restart(self, name: str, **options: Any) -> NodeThread:
+        """Start node ``name`` again on a thread (after it was stopped)."""
+        return self.run.start(name, **options)
+
+
+def run_sim(
+    stack: Stack,
+    options: SimOptions,
+    *,
+    nodes: str = "threads",
+    record: str | None = None,
+    serve_port: int | None = None,
+    log_dir: str | Path | None = None,
+    on_tick: Callable[[SimContext, int, float], None] | None = None,
+    lockstep_timeout: float = 5.0,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Run ``stack`` (a sim stack, Stack.for_sim) until the show ends, ``options.duration`` or
+    a hard time limit. ``nodes``: where the tracker, planner and radio run: "threads" of this
+    process, "processes" (``swarmstage node``), or "elsewhere" (started by hand: the radio pty
+    is printed). ``on_tick(ctx, tick, t)`` is called before each tick."""
+    from simrobots.camera import SimCamera
+    from swarmstage.nodes.sim_node import SimNode
+
+    if nodes not in WHERE:
+        raise ValueError(f"nodes must be one of {WHERE}, got {nodes!r}")
+    robot, show = stack.robot, stack.show
+    world, rng = make_world(robot, show, len(stack.fleet.robots), options)
+    # a bank of noise frames (~84 MB at 1280x1024), fewer of them for larger sensors
+    bank = max(2, int(16 / show.scale**2))
+    camera = SimCamera.from_config(
+        stack.arena.camera, stack.fleet, seed=options.seed + 2, noise_bank=bank
+    )
+    run = Run(stack, log_dir=log_dir)
+    wall0 = time.monotonic()
+    session = run.open()
+    reason = "error"
+    sim = None
+    try:
+        node = Node("sim", session, stack.keys)
+        sim = SimNode(
+            node,
+            robot,
+            world,
+            camera,
+            stack.ids,
+            stack.addresses,
+            options=options,
+            arena_half=show.arena.half_extent,
+            rng=rng,
+            fps=stack.arena.camera.fps,
+            lockstep_timeout=lockstep_timeout,
+        )
+        run.start("measure")
+        if nodes == "elsewhere":
+            print(f"sim: radio pty {sim.radio_port}", flush=True)
+        for name in LOOP_NODES:
+            port = sim.radio_port if name == "radio" else None
+            if nodes == "threads":
+                run.start(name, radio_port=port)
+            elif nodes == "processes":
+                run.spawn(name, *(["--port", port] if port else []))
+        if record or serve_port:
+            run.start("monitor", record=record, serve=serve_port)
+        run.wait_ready(60.0)
+        monitor = run.core("monitor")
+        if monitor is not None:
+            sim.monitor = monitor.monitor
+            if nodes == "threads":
+                sim.timings = _timings(run)
+        ctx = SimContext(stack, sim, run)
+        steps = len(show.show.steps)
+
+        def hook(tick: int, t: float) -> None:
+            if on_tick is not None:
+                on_tick(ctx, tick, t)
+            if progress is not None:
+                m = ctx.measure
+                step = m.step if m is not None else -1
+                progress.update(t, step, steps, m.names.get(step, "") if m is not None else "")
+
+        sim.wait_ready((*LOOP_NODES, "measure"), timeout=60.0)
+        node.wait_matched(stack.keys.truth, 10.0)  # the listener hears tick 0
+        sim.run(max_time=max_time(options, show), responder_timeout=60.0, on_tick=hook)
+        _wait_measured(run, sim.last_tick)
+        reason = "show over" if sim.finished else "time up"
+    finally:
+        if progress is not None:
+            progress.close()
+        run.shutdown(reason)  # the radio's all-stop goes to the pty, so it closes after
+        if sim is not None:
+            sim.close()
+            sim.node.close()
+    measure = run.threads["measure"].core
+    measure.finish()
+    lock = sim.clock.stats
+    extra = {
+        "loop": "full",
+        "processes": nodes == "processes",
+        "lockstep": {
+            "ticks": lock.ticks,
+            "answered": lock.answered,
+            "missed": lock.missed,
+            "missed_ticks": sim.missed_ticks[:20],
+            "late": lock.late,
+            "radio_missed": sim.radio_missed,
+            "goals_missed": sim.goals_missed,
+            "loop_ms_median": float(np.median(sim.loop_ms)) if sim.loop_ms else None,
+        },
+        "latency_ms": _latencies(sim, run),
+        "firmware_frames": sim.bank.parser.frames,
+        "firmware_rejected": sim.bank.parser.rejected,
+    }
+    ref = world.referee
+    return measure.result(
+        wall_time=time.monotonic() - wall0,
+        sim_time=world.time,
+        extra=extra,
+        referee=Referee(ref.contacts, ref.wheel_limit_breaches, float(ref.min_separation)),
+        events=sim.events_applied,
+    )
+
+
+def run_full(
+    robot: Any,
+    show: Any,
+    robots: int,
+    options: SimOptions,
+    *,
+    processes: bool = False,
+    endpoint: str | None = None,
+    **kw: Any,
+) -> RunResult:
+    """A show through camera, tracker, planner and radio on the bus (lockstep): the sim stack
+    for ``robots`` robots listening on ``endpoint`` (default the bus config's), run by
+    :func:`run_sim` (``kw``: its options)."""
+    stack = Stack.for_sim(
+        robot,
+        show,
+        robots,
+        seed=options.seed,
+        endpoint=endpoint,
+        step_timeout=(options.step_timeout_factor, options.step_timeout_pad),
+    )
+    return run_sim(stack, options, nodes="processes" if processes else "threads", **kw)
+
+
+def _wait_measured(run: Run, last_tick: int, timeout: float = 10.0) -> None:
+    """Until the listener has measured every tick up to ``last_tick`` (its goals may still be
+    on their way); what is left after ``timeout`` is measured with what came."""
+    t = run.threads["measure"]
+    deadline = time.monotonic() + timeout
+    while t.core.done_below <= last_tick and not t.done.is_set():
+        if time.monotonic() > deadline:
+            log.warning("measurement: ticks after %d not complete", t.core.done_below - 1)
+            return
+        time.sleep(0.005)
+
+
+def _latencies(sim: Any, run: Run) -> dict[str, Any] | None:
+    """Frame publication -> that tick's SSR1 bytes leaving for the radio, ms (in-process runs:
+    both clocks are this process's perf_counter)."""
+    radio = run.core("radio")
+    if radio is None:
+        return None
+    sent_at = radio.radio.sent_at
+    ms = [
+        (sent_at[k] - sim.frame_at[k]) * 1e3
+        for k in sim.frame_at
+        if k in sent_at and sent_at[k] >= sim.frame_at[k]
+    ]
+    if not ms:
+        return None
+    return {
+        "median": float(np.median(ms)),
+        "p99": float(np.percentile(ms, 99)),
+        "max": float(np.max(ms)),
+        "ticks": len(ms),
+    }
+
+
+def _timings(run: Run) -> Callable[[], dict[str, float]]:
+    """The nodes' own per-stage timings (ms) for the monitor."""
+
+    def read() -> dict[str, float]:
+        out = {}
+        for name, figure in (
+            ("tracker", lambda c: c.frame_ms),
+            ("planner", lambda c: c.tick_ms),
+            ("radio", lambda c: c.radio.send_ms),
+        ):
+            core = run.core(name)
+            if core is not None:
+                out[name] = float(figure(core))
+        return out
+
+    return read
+
+
+def max_time(options: SimOptions, show: Any) -> float:
+    """A hard stop for a run that never finishes: generous for every step."""
+    return 60.0 + len(show.show.steps) * (options.step_timeout_pad + 90.0)

@@ -1,0 +1,88 @@
+"""The ideal loop (``swarmstage sim --loop ideal``): the planner reads the simulated true poses
+and its commands go straight to the simulated world (no camera, no radio, no bus).
+
+The show advances as on the bus (planner.showrun.ShowRunner, the step timeouts included): when
+every controlled robot is within 0.01 m of its goal and the step's hold time has passed; a
+robot that leaves 0.02 m (hysteresis) restarts the hold, so a perturbation during a hold is
+noticed. The figures come from the same Meter the bus listener runs, on the true poses, and
+the world's referee (100 Hz) gives the contacts.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from planner.planner import Planner
+from planner.robot import RobotType
+from planner.showrun import ShowRunner
+from swarmstage.measure import Meter, Referee, RunResult, TraceRecorder, build_result
+from swarmstage.progress import Progress
+from swarmstage.shows import LoadedShow
+from swarmstage.simulation import Events, SimOptions, make_world
+
+
+def run_ideal(
+    robot: RobotType,
+    show: LoadedShow,
+    robots: int,
+    options: SimOptions,
+    *,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Run a show on ``robots`` simulated robots with the planner in the loop."""
+    n = robots
+    ids = np.arange(1, n + 1, dtype=np.int64)
+    world, rng = make_world(robot, show, robots, options)
+    events = Events(options, ids)
+    planner = Planner(robot, seed=options.seed, ids=ids)
+    runner = ShowRunner(
+        show.show,
+        max_speed=robot.max_speed,
+        timeout_factor=options.step_timeout_factor,
+        timeout_pad=options.step_timeout_pad,
+    )
+    meter = Meter(robot, world.radii)
+    trace = TraceRecorder(ids, world.radii)
+    dt = robot.control_period
+    active = np.ones(n, bool)
+    steps = len(show.show.steps)
+    wall0 = time.monotonic()
+    runner.start(world.time)
+    planner.set_patterns(runner.patterns())
+    tick = 0
+    while runner.state != "finished":
+        t = world.time
+        if options.duration is not None and t >= options.duration - 1e-9:
+            break
+        events.apply(t, world, show.arena.half_extent, rng, robot, active, meter.event)
+        cmds = planner.step(world.poses, t, active=active)
+        step = runner.step
+        meter.tick(t, world.positions, cmds.goal, step, runner.step_name, cmds.v, cmds.w)
+        trace.add(t, world.poses, cmds.goal, cmds.v, cmds.w, step, world.alive)
+        world.set_command(cmds.v, cmds.w)
+        change = runner.update(t, cmds.distance, cmds.goal_index >= 0)
+        if change is not None:
+            if change.reason == "timeout":
+                meter.stuck()
+            planner.set_patterns(runner.patterns())
+        world.advance(dt)
+        tick += 1
+        if progress is not None:
+            progress.update(world.time, runner.step, steps, runner.step_name)
+        if options.realtime:
+            lag = (wall0 + world.time) - time.monotonic()
+            if lag > 0:
+                time.sleep(lag)
+    meter.close()
+    ref = world.referee
+    return build_result(
+        meter,
+        trace,
+        sim_time=world.time,
+        wall_time=time.monotonic() - wall0,
+        finished=runner.state == "finished",
+        extra={"loop": "ideal", "reassignments": planner.reassignments, "ticks": tick},
+        referee=Referee(ref.contacts, ref.wheel_limit_breaches, float(ref.min_separation)),
+    )

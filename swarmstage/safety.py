@@ -1,0 +1,174 @@
+"""The safety path of every run: the operator stop, and the all-stop on the way out.
+
+- The operator stop (``ShowRequest("stop")`` on the show queryable) is seen twice: the planner
+  answers it (zero commands at once and from then on), and the radio's :class:`StopTap`, a
+  second queryable that never answers, halts every robot on the spot (*stop now*) and keeps the
+  radio's :class:`StopGate` closed until the next "next" / "goto" / "load", so neither a busy
+  planner thread nor a tick computed before the stop can delay it or undo it.
+- Shutdown (SIGINT / SIGTERM, a node failing, the camera stream or the show ending) first sends
+  a stop request, ends the planner, then :func:`all_stop` sends SSR1 frames with the *stop now*
+  flag to every robot of the fleet before the radio link closes (swarmstage.runner does it in
+  that order); the robots' firmware watchdog (0.5 s) covers a PC that dies outright.
+- The planner's own pose timeout (swarmstage.nodes.planner_node) stops every robot when poses
+  stop coming.
+
+The same path runs in simulation, where the radio writes to the simulated robots' pty.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+def stop_commands(addresses: np.ndarray, *, leds_off: bool = False) -> Any:
+    """TickCommands: *stop now* and zero wheels for every address; LEDs off, or (default) as
+    they are."""
+    from radio.adapters import TickCommands
+
+    n = int(np.asarray(addresses).shape[0])
+    zeros = np.zeros(n, np.int64)
+    return TickCommands(
+        np.asarray(addresses, np.int64),
+        zeros,
+        zeros,
+        np.zeros((n, 3, 3, 3), np.uint8),
+        np.ones(n, bool),
+        leds_valid=leds_off,
+    )
+
+
+class StopGate:
+    """The radio's CommandSink with the operator stop in front of it.
+
+    ``halt()`` (from the stop tap, on zenoh's thread) sends *stop now* to every robot at once
+    and closes the gate: until ``release()`` (the operator's next / goto / load) every tick the
+    radio node passes on goes out as *stop now* too, so no command the planner computed before
+    it saw the stop can set a robot moving again. Sends from both threads are serialised.
+    """
+
+    def __init__(self, sink: Any, addresses: np.ndarray) -> None:
+        self.sink = sink
+        self.addresses = np.asarray(addresses, np.int64)
+        self._lock = threading.Lock()
+        self.closed = False
+        self.halts = 0
+        self.zeroed = 0  # ticks with motion in them that the closed gate turned into stops
+        self.halted_at: float | None = None  # monotonic s the last halt() went out
+
+    def send(self, commands: Any) -> None:
+        with self._lock:
+            if self.closed and not np.all(commands.stop):
+                if np.any(commands.left) or np.any(commands.right):
+                    self.zeroed += 1
+                commands = stop_commands(commands.addresses)
+            self.sink.send(commands)
+
+    def halt(self) -> None:
+        with self._lock:
+            self.closed = True
+            self.sink.send(stop_commands(self.addresses))
+            self.halts += 1
+            self.halted_at = time.monotonic()
+
+    def release(self) -> None:
+        with self._lock:
+            self.closed = False
+
+    def close(self) -> None:
+        self.sink.close()
+
+
+class StopTap:
+    """A second queryable on the show key that sees every operator request and never
+    answers (the planner does: zenoh delivers a query to every matching queryable and the
+    requester takes the replies there are). "stop" halts the gate right there, on zenoh's
+    thread, whatever the planner thread is busy with (a step's Lloyd can take hundreds of ms);
+    "next", "goto" and "load" release it."""
+
+    def __init__(self, session: Any, key: str, gate: StopGate) -> None:
+        self.gate = gate
+        self.stops = 0
+        self.releases = 0
+        self.rejected = 0
+        self._queryable = session.declare_queryable(key, self._on_query)
+
+    def _on_query(self, query: Any) -> None:
+        from swarmstage.messages import PayloadError, ShowRequest
+
+        try:
+            payload = query.payload
+            try:
+                req = ShowRequest.decode(payload.to_bytes() if payload is not None else b"")
+            except PayloadError:
+                self.rejected += 1  # the planner answers it with the error
+                return
+            if req.command == "stop":
+                self.gate.halt()
+                self.stops += 1
+            elif req.command in ("next", "goto", "load"):
+                self.gate.release()
+                self.releases += 1
+        except Exception:  # noqa: BLE001 - never kill zenoh's thread; the planner still stops
+            log.exception("stop tap failed")
+        finally:
+            query.drop()
+
+    def close(self) -> None:
+        self._queryable.undeclare()
+
+
+def ssr1_link(sink: Any) -> Any:
+    """The SSR1 dongle's SerialLink behind a sink (Ssr1Sink, or a RoutedSink's default)."""
+    for candidate in (sink, getattr(sink, "default", None)):
+        link = getattr(candidate, "link", None)
+        if link is not None and hasattr(link, "ticks"):
+            return link
+    return None
+
+
+class SafeRadio:
+    """The radio node (``radio``: swarmstage.nodes.radio_node.RadioNode) with its stop gate
+    and tap; closing it closes the tap, then the node's subscriptions (no more commands in),
+    then the link."""
+
+    def __init__(self, radio: Any, gate: StopGate, tap: StopTap) -> None:
+        self.radio = radio
+        self.gate = gate
+        self.tap = tap
+
+    def close(self) -> None:
+        self.tap.close()
+        self.radio.node.close()
+        self.radio.close()
+
+
+def all_stop(radio: SafeRadio, repeats: int) -> bool:
+    """*Stop now*, LEDs off, to every robot of the fleet, ``repeats`` times (a frame lost on
+    the radio is covered by the next); True when it went out. Never raises: when it fails the
+    robots' watchdog stops them within 0.5 s of their last frame."""
+    link = ssr1_link(radio.gate.sink)
+    before = link.ticks if link is not None else 0
+    try:
+        for k in range(repeats):
+            if k:
+                time.sleep(0.01)
+            radio.gate.send(stop_commands(radio.gate.addresses, leds_off=True))
+    except Exception:  # noqa: BLE001 - the firmware watchdog still stops them
+        log.exception("all-stop failed; the robots' watchdog stops them within 0.5 s")
+        return False
+    if link is not None and link.ticks == before:
+        log.error(
+            "all-stop not delivered: radio link %s is down (%s); the robots' watchdog "
+            "stops them within 0.5 s of their last frame",
+            link.url, link.last_error or "not open",
+        )  # fmt: skip
+        return False
+    log.info("all-stop sent to %d robots", radio.gate.addresses.shape[0])
+    return True
