@@ -106,18 +106,12 @@ def check_tracking(
     return model
 
 
-def make_tracker(
-    fleet: FleetConfig,
-    arena: ArenaFile,
-    *,
-    fleet_source: str | Path = "config/fleet.toml",
-    arena_source: str | Path = "config/arena.toml",
-) -> Any:
-    """A tracker.Tracker for the fleet's codes through the arena's camera, validated
-    (:func:`check_tracking`)."""
+def make_tracker(fleet: FleetConfig, arena: ArenaFile, **sources: str | Path) -> Any:
+    """A tracker.Tracker for the fleet's codes through the arena's camera, validated by
+    :func:`check_tracking` (``sources``: its fleet_source and arena_source, for errors)."""
     from tracker.tracker import Tracker
 
-    model = check_tracking(fleet, arena, fleet_source=fleet_source, arena_source=arena_source)
+    model = check_tracking(fleet, arena, **sources)
     codes = [r.code for r in fleet.robots]
     return Tracker(model, codes, fleet.ids.tolist(), fleet.bit_period, fps=float(arena.camera.fps))
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from swarmstage.commands.common import add_serve_argument
+from swarmstage.commands.common import add_quiet_argument, add_serve_argument
 
 HELP = "the lab PC: live camera, tracker, planner at 10 Hz, serial radio (a lab config)"
 
@@ -27,9 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--summary", metavar="F.json", help="the run's figures from the tracked poses (as sim's)"
     )
     p.add_argument("--trace", metavar="F.npz", help="tracked poses, goals, commands per tick")
-    p.add_argument(
-        "--quiet", action="store_true", help="no progress line on stderr (shown on a terminal)"
-    )
+    add_quiet_argument(p)
     p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
 
 

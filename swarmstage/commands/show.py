@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     with open_session(bus, "connect", endpoint) as session:
         # routes form asynchronously: wait until the planner's token is visible, then ask
         with AliveWatcher(session, k) as alive:
-            if not alive.wait_for("planner", timeout=args.timeout):
+            if not alive.wait_for("planner.ready", timeout=args.timeout):
                 print(
                     f"swarmstage show: no planner on arena {arena!r} at {endpoint} "
                     f"within {args.timeout} s (is the run up?)",

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from swarmstage.commands.common import add_serve_argument
+from swarmstage.commands.common import add_quiet_argument, add_serve_argument
 
 HELP = "run a show on simulated robots (full loop over the bus, or the ideal loop)"
 
@@ -74,9 +74,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="zenoh endpoint the run listens on (full loop; default: bus.listen of "
         "config/bus.toml, tcp/127.0.0.1:7447)",
     )
-    p.add_argument(
-        "--quiet", action="store_true", help="no progress line on stderr (shown on a terminal)"
-    )
+    add_quiet_argument(p)
     add_serve_argument(p, "serve the live rerun stream on 127.0.0.1:PORT (full loop)")
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     p.add_argument(

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import threading
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -15,16 +14,8 @@ from swarmstage.bus import free_port, keys, loopback_endpoint, open_session
 from swarmstage.config import BusConfig
 from swarmstage.messages import FrameMsg
 from swarmstage.node import Node
+from tests.swarmstage.recordings import noise_recording
 from tracker.frames import Frame, RecordingSource, png_name
-
-
-def _small_recording(path: Path, n: int = 10, size=(64, 48)) -> Path:
-    rng = np.random.default_rng(0)
-    frames = [
-        Frame(k, 100.0 + k / 20.0, rng.integers(0, 255, size[::-1], dtype=np.uint8))
-        for k in range(n)
-    ]
-    return write_recording(path, frames)
 
 
 def _collect(bus: BusConfig, endpoint: str, k, build, run_for: float):
@@ -52,7 +43,7 @@ def _collect(bus: BusConfig, endpoint: str, k, build, run_for: float):
 def test_camera_node_paces_a_recording_and_skips_bad_frames(tmp_path):
     from swarmstage.nodes.camera_node import CameraNode
 
-    rec = _small_recording(tmp_path / "rec")
+    rec = noise_recording(tmp_path / "rec")
     (rec / png_name(3)).write_bytes(b"not a png")  # unreadable: the source skips it
     cv2.imwrite(str(rec / png_name(5)), np.zeros((10, 10), np.uint8))  # wrong size
     bus, endpoint, k = BusConfig(), loopback_endpoint(free_port()), keys("labtest")
@@ -79,7 +70,7 @@ def test_camera_node_paces_a_recording_and_skips_bad_frames(tmp_path):
 def test_camera_node_loops_a_recording(tmp_path):
     from swarmstage.nodes.camera_node import CameraNode
 
-    rec = _small_recording(tmp_path / "rec", n=4)
+    rec = noise_recording(tmp_path / "rec", n=4)
     bus, endpoint, k = BusConfig(), loopback_endpoint(free_port()), keys("labtest")
 
     def build(node):

@@ -5,41 +5,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from simrobots.camera import SimCamera
-from simrobots.recording import write_recording
 from swarmstage.cli import main
-from swarmstage.config import ConfigError, load_arena, load_fleet
+from swarmstage.config import ConfigError
 from swarmstage.lab_config import load_lab
-from tracker.frames import Frame
+from tests.swarmstage.recordings import fleet_on_a_ring, noise_recording
 
 ROOT = Path(__file__).resolve().parents[2]
-FPS = 30.0
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
-    """A few frames of the 10 robots of config/fleet.toml through the nominal camera."""
-    fleet = load_fleet()
-    n = len(fleet.robots)
-    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    poses = np.stack([0.55 * np.cos(a), 0.55 * np.sin(a), a + 1.0], axis=1)
-    cam = SimCamera.from_config(
-        load_arena().camera, fleet, seed=3, drift=np.zeros(n), noise_sigma=1.0
-    )
-    frames = [Frame(k, k / FPS, cam.render(poses, k / FPS)) for k in range(4)]
-    return write_recording(tmp_path_factory.mktemp("labcfg") / "rec", frames)
-
-
-def _small_recording(path: Path, n: int = 10, size=(64, 48)) -> Path:
-    rng = np.random.default_rng(0)
-    frames = [
-        Frame(k, 100.0 + k / 20.0, rng.integers(0, 255, size[::-1], dtype=np.uint8))
-        for k in range(n)
-    ]
-    return write_recording(path, frames)
+    return fleet_on_a_ring(tmp_path_factory.mktemp("labcfg") / "rec", 4)
 
 
 def _lab_text(tmp_path: Path, recording: Path, **sections: str) -> Path:
@@ -83,7 +61,7 @@ def test_config_errors_name_file_and_key(recording, tmp_path, sections, key, wor
 
 
 def test_config_recording_of_the_wrong_size(tmp_path):
-    rec = _small_recording(tmp_path / "small")
+    rec = noise_recording(tmp_path / "small")
     path = _lab_text(tmp_path, rec)
     with pytest.raises(ConfigError, match=r"camera\.source: .*64x48 px, the arena's camera is "):
         load_lab(path)

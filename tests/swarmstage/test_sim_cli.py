@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 
+from swarmstage.bus import loopback_endpoint
 from swarmstage.cli import main
 from tests.swarmstage.backends.test_sim_backend import rrd_rows
 
@@ -57,7 +64,10 @@ def test_sim_ideal_writes_trace_summary_plot_record(tmp_path, capsys):
 
 def test_sim_full_loop_cli_short(tmp_path, capsys):
     summary = tmp_path / "s.json"
-    code = main(["sim", "--robots", "4", "--duration", "4", "--summary", str(summary)])
+    code = main(
+        ["sim", "--robots", "4", "--duration", "4", "--summary", str(summary)]
+        + ["--endpoint", loopback_endpoint()]
+    )
     assert code == 1  # stopped by --duration before the show ended: not completed
     s = json.loads(summary.read_text())
     assert s["loop"] == "full" and s["contacts"] == 0
@@ -74,3 +84,102 @@ def test_sim_rejects_bad_arguments(capsys):
         main(["sim", "--fail", "3:2"])
     with pytest.raises(SystemExit, match="no robot with id 11"):
         main(["sim", "--loop", "ideal", "--fail", "3:11", "--duration", "1"])
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _sim(*args: str, **kw) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "CI": "1"}
+    return subprocess.run(
+        [sys.executable, "-m", "swarmstage", "sim", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        **kw,
+    )
+
+
+def test_sim_on_an_endpoint_in_use_is_a_clear_error():
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        endpoint = f"tcp/127.0.0.1:{held.getsockname()[1]}"
+        done = _sim("--robots", "4", "--duration", "1", "--endpoint", endpoint)
+    assert done.returncode != 0
+    assert f"endpoint {endpoint} is already in use" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_sim_full_loop_listens_on_the_endpoint_given(tmp_path):
+    """--endpoint E: the run listens on E (an operator's client finds the planner there)."""
+    endpoint = loopback_endpoint()
+    summary = tmp_path / "s.json"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "swarmstage", "sim", "--robots", "4", "--duration", "6"]
+        + ["--realtime", "--endpoint", endpoint, "--summary", str(summary)],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT), "CI": "1"},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        time.sleep(1.0)
+        code = main(["show", "status", "--endpoint", endpoint, "--timeout", "60"])
+        assert code == 0
+        out, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert json.loads(summary.read_text())["robots"] == 4, err
+
+
+def _progress_lines(text: str) -> list[str]:
+    return [part for part in text.split("\r") if part.startswith("sim: t ")]
+
+
+def test_progress_on_a_terminal_only(tmp_path):
+    """A real pty as stderr: the progress line, rewritten in place at most twice a second;
+    --quiet: nothing; stderr not a terminal: nothing."""
+    import pty
+
+    args = [sys.executable, "-m", "swarmstage", "sim", "--loop", "ideal", "--robots", "4"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "CI": "1"}
+
+    def on_a_pty(*extra: str) -> tuple[str, float]:
+        master, slave = pty.openpty()
+        t0 = time.monotonic()
+        proc = subprocess.Popen(
+            [*args, *extra], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=slave
+        )
+        os.close(slave)
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:  # EIO: the child closed its end
+                break
+            if not data:
+                break
+            chunks.append(data)
+        proc.wait(600)
+        os.close(master)
+        return b"".join(chunks).decode(), time.monotonic() - t0
+
+    text, wall = on_a_pty()
+    lines = _progress_lines(text)
+    assert lines, text
+    assert len(lines) <= 2 * wall + 2  # at most ~2 updates per wall second
+    last = lines[-1]
+    assert "step " in last and "/5 " in last and "real time" in last, last
+    assert all("\n" not in line.rstrip("\n") for line in lines)  # one line, updated in place
+    assert text.endswith("\n")  # the line is closed at the end
+    sim_t = [float(line.split()[2]) for line in lines]
+    assert sim_t == sorted(sim_t) and sim_t[-1] > 10.0
+    text, _ = on_a_pty("--quiet")
+    assert _progress_lines(text) == [] and "\r" not in text
+    done = _sim("--loop", "ideal", "--robots", "4", "--duration", "20")
+    assert done.returncode in (0, 1) and done.stderr == "", done.stderr

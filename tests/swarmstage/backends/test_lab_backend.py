@@ -18,16 +18,13 @@ import numpy as np
 import pytest
 
 from radio.ssr1 import FLAG_STOP
-from simrobots.camera import SimCamera
-from simrobots.recording import write_recording
 from swarmstage.backends.lab import LabRun, run_lab
 from swarmstage.bus import AliveWatcher, free_port, open_session
 from swarmstage.cli import main
-from swarmstage.config import load_arena, load_fleet
 from swarmstage.lab_config import load_lab
 from swarmstage.messages import ShowReply, ShowRequest
 from swarmstage.node import request
-from tracker.frames import Frame
+from tests.swarmstage.recordings import fleet_on_a_ring
 
 ROOT = Path(__file__).resolve().parents[3]
 FPS = 30.0
@@ -41,17 +38,7 @@ SLACK = 0.02  # s, transport allowance on top of one tick (zenoh + pty + firmwar
 # ------------------------------------------------------------------------------ fixtures
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
-    """The 10 robots of config/fleet.toml standing on a 0.55 m ring (outside the show's first
-    disk, so the planner drives them), through the nominal camera."""
-    fleet = load_fleet()
-    n = len(fleet.robots)
-    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    poses = np.stack([0.55 * np.cos(a), 0.55 * np.sin(a), a + 1.0], axis=1)
-    cam = SimCamera.from_config(
-        load_arena().camera, fleet, seed=3, drift=np.zeros(n), noise_sigma=1.0
-    )
-    frames = [Frame(k, k / FPS, cam.render(poses, k / FPS)) for k in range(FRAMES)]
-    return write_recording(tmp_path_factory.mktemp("lab") / "rec", frames)
+    return fleet_on_a_ring(tmp_path_factory.mktemp("lab") / "rec", FRAMES)
 
 
 # The robots' side runs in a process of its own, as real robots do not share the lab PC's
