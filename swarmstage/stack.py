@@ -309,7 +309,7 @@ class Stack:
         if name == "monitor":
             return NodeSpec(name, lambda node: self.monitor(node, record, serve))
         if name == "measure":
-            return NodeSpec(name, self.measure)
+            return NodeSpec(name, self.measure, lambda node, core, stop: core.run(stop))
         if name == "camera":
             return NodeSpec(name, self.camera, lambda node, core, stop: core.run(stop))
         raise ValueError(f"no node {name!r} (nodes: {', '.join(NODE_NAMES)})")

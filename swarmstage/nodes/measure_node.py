@@ -6,8 +6,10 @@ changes, timeouts, the end of the show) and to the robots' poses:
 
 - ``truth=True`` (simulation): the simulator's true poses on ``sim/truth`` (SSPO layout, the
   frame field counting control ticks). Tick k is measured once the truth, goals and commands
-  of tick k are all in, or once the truth of tick k + ``lag`` has arrived (a tick whose goals
-  never came: the planner was down), so every simulated tick has its row, in tick order;
+  of tick k are all in, or, when some never come (the planner was down), once the truth of
+  tick k + ``lag`` has arrived and ``patience`` wall seconds have passed since tick k's first
+  message (zenoh keeps the order of one key, not across keys), so every simulated tick has
+  its row, in tick order;
 - ``truth=False`` (the lab): the tracker's poses. Each goals message is one tick, measured on
   the newest poses received before it and that tick's commands (published just before it).
 
@@ -17,7 +19,9 @@ The node is passive: it never publishes, so it can listen to any run, in any pro
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+import threading
+import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -41,13 +45,15 @@ class _Tick:
     poses: PosesMsg | None = None
     goals: GoalsMsg | None = None
     cmd: CommandsMsg | None = None
+    since: float = field(default_factory=time.monotonic)  # its first message, monotonic s
 
 
 class MeasureNode:
     """Args: node: the bus node. robot: the fleet's robot type. ids: (n,) fleet ids (the
     robot order of every array). steps: the show's step names (until a state message names
     them). truth: measure on the simulator's truth instead of the tracker's poses. lag: ticks
-    of truth after which a tick with missing goals or commands is measured anyway."""
+    of truth, and patience: wall s, after which a tick with missing goals or commands is
+    measured anyway."""
 
     def __init__(
         self,
@@ -58,6 +64,7 @@ class MeasureNode:
         steps: tuple[str, ...] = (),
         truth: bool = False,
         lag: int = 3,
+        patience: float = 0.5,
     ) -> None:
         self.node = node
         self.robot = robot
@@ -68,6 +75,7 @@ class MeasureNode:
         self.trace = TraceRecorder(self.ids, radius)
         self.truth = truth
         self.lag = lag
+        self.patience = patience
         self.names = dict(enumerate(steps))
         self.step = NO_STEP  # the step of the newest measured tick with one (trace "step")
         self.finished = False  # the planner announced the end of the show
@@ -93,7 +101,7 @@ class MeasureNode:
         if tick >= self.done_below:
             self._slot(tick).poses = msg
             self._newest_truth = max(self._newest_truth, tick)
-            self._measure_due()
+            self.measure_due()
 
     def on_poses(self, msg: PosesMsg) -> None:
         self._latest = msg
@@ -102,7 +110,7 @@ class MeasureNode:
         if self.truth:
             if msg.tick >= self.done_below:
                 self._slot(msg.tick).goals = msg
-                self._measure_due()
+                self.measure_due()
             return
         cmd = self._cmds.pop(msg.tick, None)
         for old in [k for k in self._cmds if k < msg.tick]:
@@ -115,7 +123,7 @@ class MeasureNode:
                 slot = self._slot(msg.tick)
                 if slot.cmd is None:  # the tick's own, not a later operator stop's zeros
                     slot.cmd = msg
-                    self._measure_due()
+                    self.measure_due()
         elif msg.tick not in self._cmds:
             self._cmds[msg.tick] = msg
 
@@ -131,6 +139,12 @@ class MeasureNode:
         if msg.state == "finished":
             self.finished = True
 
+    def run(self, stop: threading.Event, poll: float = 0.05) -> None:
+        """The node's loop: handle messages, and measure overdue ticks even when none come."""
+        while not stop.is_set():
+            self.node.spin_once(poll)
+            self.measure_due()
+
     # ----------------------------------------------------------------------------- ticks
     def _slot(self, tick: int) -> _Tick:
         slot = self._pending.get(tick)
@@ -138,13 +152,16 @@ class MeasureNode:
             slot = self._pending[tick] = _Tick()
         return slot
 
-    def _measure_due(self, *, flush: bool = False) -> None:
+    def measure_due(self, *, flush: bool = False) -> None:
         """Measure the pending ticks in order while the oldest is complete or overdue."""
         while self._pending:
             tick = min(self._pending)
             slot = self._pending[tick]
             complete = slot.poses is not None and slot.goals is not None and slot.cmd is not None
-            overdue = self._newest_truth >= tick + self.lag
+            overdue = (
+                self._newest_truth >= tick + self.lag
+                and time.monotonic() - slot.since >= self.patience
+            )
             if not (complete or overdue or flush):
                 return
             del self._pending[tick]
@@ -193,7 +210,7 @@ class MeasureNode:
     def finish(self) -> None:
         """Measure every tick still pending and close the last transition (call once the
         node has stopped: no more messages)."""
-        self._measure_due(flush=True)
+        self.measure_due(flush=True)
         self._mark_timeouts()
         self.meter.close()
 

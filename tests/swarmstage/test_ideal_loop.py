@@ -45,6 +45,7 @@ def test_paper_show_small_fleets(epuck, robots):
     np.testing.assert_allclose(np.diff(tr["t"]), epuck.control_period, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_paper_show_fifty_robots(epuck):
     show = load_show("paper", robots=50)
     assert show.scale == pytest.approx(np.sqrt(5.0))

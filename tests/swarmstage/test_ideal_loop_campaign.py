@@ -88,6 +88,7 @@ def _draw_show(rng: np.random.Generator, n: int) -> LoadedShow:
 CHUNKS = 10  # separate test items so pytest-xdist spreads the campaign over the workers
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("chunk", range(CHUNKS))
 def test_campaign(epuck, campaign, chunk):
     episodes = CAMPAIGN_EPISODES if campaign else DEFAULT_EPISODES

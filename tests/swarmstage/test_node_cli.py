@@ -8,12 +8,15 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from swarmstage.bus import loopback_endpoint
 from tests.swarmstage.backends.test_sim_backend import rrd_rows
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.slow
 def test_five_node_processes_run_a_show(tmp_path):
     endpoint = loopback_endpoint()
     common = ["--endpoint", endpoint, "--robots", "4", "--seed", "3", "--show", "paper"]

@@ -124,6 +124,7 @@ def test_example_shows_use_every_kind():
     assert any(len(p.geometry.interiors) == 1 for p in holes)
 
 
+@pytest.mark.slow
 def test_example_shows_fit_4_to_30_robots(campaign):
     counts = range(4, 31) if campaign else (4, 6, 10, 11, 17, 30)
     for name in ("shapes", "drawn"):

@@ -354,6 +354,7 @@ def _node_processes(lab: Path) -> list[int]:
     return pids
 
 
+@pytest.mark.slow
 def test_cli_run_processes_operator_and_sigint(recording, robots, tmp_path, capsys):
     """`swarmstage run --processes` (planner and tracker in processes of their own): the
     operator's stop measured at the robots, the `swarmstage show` remote, Ctrl-C."""

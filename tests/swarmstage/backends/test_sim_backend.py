@@ -55,6 +55,7 @@ def _check_against_ideal(result, ideal):
         assert full.time <= 1.2 * ref.time, (full.name, full.time, ref.time)
 
 
+@pytest.mark.slow
 def test_full_loop_paper_show(epuck, paper10, ideal10):
     result = run_full(epuck, paper10, 10, SimOptions(seed=1), endpoint=loopback_endpoint())
     _check_against_ideal(result, ideal10)
@@ -65,6 +66,7 @@ def test_full_loop_paper_show(epuck, paper10, ideal10):
     assert result.extra["firmware_frames"] >= 2 * lock["answered"]  # 10 robots: 2 frames a tick
 
 
+@pytest.mark.slow
 def test_full_loop_node_processes(epuck, paper10, ideal10, tmp_path):
     result = run_full(
         epuck,
@@ -86,6 +88,7 @@ def _displacement_per_tick(trace, start: float, end: float) -> float:
     return float(np.abs(np.diff(pose, axis=0)).max())
 
 
+@pytest.mark.slow
 def test_planner_killed_and_restarted(epuck, paper10, tmp_path):
     """The planner dies mid-show: the firmware watchdog stops every robot within 0.5 s; a new
     planner picks the show up at the step it had reached and the robots re-form, no contact."""
@@ -121,6 +124,7 @@ def test_planner_killed_and_restarted(epuck, paper10, tmp_path):
     assert set(range(step_at_kill, len(paper10.show.steps))) <= set(after.tolist())
 
 
+@pytest.mark.slow
 def test_operator_stop_halts_within_one_tick(epuck, paper10):
     stack = free_stack(epuck, paper10, 10, seed=3)
     replies: dict[str, ShowReply] = {}
