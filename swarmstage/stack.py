@@ -200,6 +200,7 @@ class Stack:
         """The simulated stack: ``robots`` robots (config/fleet.toml when it has that many,
         else generated codes), the show's (scaled) arena seen by a camera scaled with it."""
         fleet = fleet_for(robots)
+        generated = len(load_fleet().robots) != robots
         return cls(
             backend="sim",
             robot=robot,
@@ -210,7 +211,7 @@ class Stack:
             show=show,
             seed=seed,
             endpoint=endpoint or "",
-            fleet_source="config/fleet.toml" if len(fleet.robots) == robots else "<generated>",
+            fleet_source="<generated codebook>" if generated else "config/fleet.toml",
             step_timeout=step_timeout,
         )
 

@@ -55,6 +55,7 @@ class LabRun:
         self.keys = self.stack.keys
         self.endpoint = self.stack.endpoint
         self._wall0: float | None = None
+        self._result: RunResult | None = None
 
     @property
     def threads(self) -> dict[str, NodeThread]:
@@ -132,6 +133,8 @@ class LabRun:
 
     def result(self) -> RunResult:
         """What the run measured on the tracked poses (after :meth:`shutdown`)."""
+        if self._result is not None:
+            return self._result
         measure = self.run.threads["measure"].core
         measure.finish()
         wall = 0.0 if self._wall0 is None else time.monotonic() - self._wall0
@@ -144,7 +147,8 @@ class LabRun:
             "stale_ticks": s.stale_ticks,
             "operator_stops": s.operator_stops,
         }
-        return measure.result(wall_time=wall, extra=extra)
+        self._result = measure.result(wall_time=wall, extra=extra)
+        return self._result
 
 
 def run_lab(

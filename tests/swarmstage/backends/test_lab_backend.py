@@ -316,6 +316,21 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
     assert len(flagged) >= cfg.all_stop_repeats * 2  # 10 robots: 2 SSR1 frames per tick
     assert addressed == set(robots.addresses)
     assert halted(robots.wheels())
+    # the same figures as a simulation, measured on the tracked poses: the recorded robots
+    # stand still on their ring (0.55 m radius, 10 robots: 0.340 m apart), so nothing converges
+    s = lab.result().summary()
+    assert s["loop"] == "lab" and s["robots"] == 10 and s["operator_stops"] == 2
+    assert s["contacts"] == 0 and s["wheel_limit_breaches"] == 0 and not s["completed"]
+    chord = 2 * 0.55 * np.sin(np.pi / 10)
+    assert abs(s["min_separation"] - (chord - 2 * 0.045)) < 0.005, s["min_separation"]
+    names = [t["name"] for t in s["transitions"]]
+    assert names[:2] == ["circle", "two lines"] and "ring" in names, names
+    assert all(t["time"] is None and not t["stuck"] and t["bound"] > 0 for t in s["transitions"])
+    pose = lab.result().trace["pose"]
+    seen = np.isfinite(pose[:, :, 0])
+    assert seen[-1].all()  # every robot tracked at the end
+    radius = np.hypot(pose[..., 0], pose[..., 1])[seen]
+    assert np.max(np.abs(radius - 0.55)) < 0.005
 
 
 def test_recording_end_stops_the_run_with_an_all_stop(recording, robots, tmp_path):
@@ -362,7 +377,8 @@ def test_cli_run_processes_operator_and_sigint(recording, robots, tmp_path, caps
     cfg = load_lab(lab)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "CI": "1"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "swarmstage", "run", "--config", str(lab), "--processes"],
+        [sys.executable, "-m", "swarmstage", "run", "--config", str(lab), "--processes"]
+        + ["--summary", str(tmp_path / "run.json")],
         cwd=ROOT,
         env=env,
         stdout=subprocess.PIPE,
@@ -413,6 +429,9 @@ def test_cli_run_processes_operator_and_sigint(recording, robots, tmp_path, caps
     assert len(flagged) >= 6 and addressed == set(robots.addresses)
     assert halted(robots.wheels())
     assert _node_processes(lab) == []
+    summary = json.loads((tmp_path / "run.json").read_text())
+    assert summary["loop"] == "lab" and summary["robots"] == 10 and summary["contacts"] == 0
+    assert summary["transitions"][0]["name"] == "circle"
 
 
 def test_show_command_without_a_run(tmp_path, capsys):
