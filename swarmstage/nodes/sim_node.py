@@ -5,11 +5,12 @@ measurement listener (swarmstage.nodes.measure_node) does that on the true poses
 One control tick k (period dt, camera at ``fps``, so ``fps * dt`` frames per tick): apply the
 scheduled events (perturbations); publish the true poses of tick k on ``sim/truth`` (SSPO, the
 frame field = k, valid = not failed); publish the clock tick with the last frame published;
-wait for the planner's commands of tick k on the bus and for their SSR1 bytes to reach the
-firmware through the pty (both bounded waits, counted when missed); apply the firmware's wheel
-speeds; advance the world frame by frame, rendering and publishing each camera frame. The
-firmware's watchdog runs on simulated time. The run ends when the planner announces the end
-of the show (an empty step on ``patterns``), at ``options.duration`` or at ``max_time``.
+wait for the planner's commands of tick k on the bus, for their SSR1 bytes to reach the
+firmware through the pty and for the tick's goals (bounded waits, counted when missed); apply
+the firmware's wheel speeds; advance the world frame by frame, rendering and publishing each
+camera frame. The firmware's watchdog runs on simulated time. The run ends when the planner
+announces the end of the show (an empty step on ``patterns``), at ``options.duration`` or at
+``max_time``.
 """
 
 from __future__ import annotations
@@ -114,7 +115,7 @@ class SimNode:
         self.events = Events(options, self.ids)
         self.events_applied: list[tuple[str, float, list[int]]] = []
         self.last_tick = -1  # the last tick simulated
-        self.goals: dict[int, GoalsMsg] = {}
+        self.goals: set[int] = set()  # ticks whose goals came (the listener measures on them)
         self.radio_missed = 0
         self.missed_ticks: list[int] = []  # ticks whose commands did not come in time
         self._radio_expected = 0  # SSR1 frames the firmware should have parsed by now
@@ -136,7 +137,7 @@ class SimNode:
         return self.world.time
 
     def _on_goals(self, msg: GoalsMsg) -> None:
-        self.goals[msg.tick] = msg
+        self.goals.add(msg.tick)
         if msg.step != NO_STEP:
             self.started = True
 
@@ -242,9 +243,7 @@ class SimNode:
                     self.goals_missed += 1
             self.bank.tick(world.time)
             world.set_wheel_steps(*self.bank.wheel_steps(self.addresses.tolist()).T)
-            self.goals.pop(tick, None)
-            for old in [k for k in self.goals if k < tick]:
-                del self.goals[old]
+            self.goals = {k for k in self.goals if k > tick}
             if self.monitor is not None:
                 self._log(tick, t)
             for _ in range(self.frames_per_tick):
