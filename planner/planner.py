@@ -1,8 +1,9 @@
 """The central planner: goals, assignment every tick, preferred velocity, NH-ORCA.
 
-One call to :meth:`Planner.step` is one control tick (DESIGN section 3). The planner keeps the
-state the maths needs between ticks: the current goals, the set of controllable robots, and each
-robot's last collision-free holonomic velocity (what its neighbours' ORCA half-planes use).
+One call to :meth:`Planner.step` is one control tick (docs/architecture.md section 3). The planner
+keeps the state the maths needs between ticks: the current goals, the set of controllable robots,
+and each robot's last collision-free holonomic velocity (what its neighbours' ORCA half-planes
+use).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""How well goals represent a pattern (DESIGN section 10).
+"""How well goals represent a pattern (docs/architecture.md section 10).
 
 Filled patterns (area A, n goals):
 - ``cvt_energy``: G = E n / (2 A^2) with E = integral over the pattern of the squared distance

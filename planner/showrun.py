@@ -16,7 +16,7 @@ import numpy as np
 
 from planner.show import Show
 
-CONVERGED_DISTANCE = 0.01  # m: a robot this close to its goal has arrived (DESIGN section 10)
+CONVERGED_DISTANCE = 0.01  # m: a robot this close has arrived (docs/architecture.md section 10)
 UNCONVERGED_DISTANCE = 0.02  # m: hysteresis before a converged step counts as moving again
 
 STATES = ("idle", "moving", "holding", "stopped", "finished")

@@ -1,4 +1,4 @@
-"""SSR1, the PC -> dongle -> robots wire format (DESIGN section 6), byte-exact.
+"""SSR1, the PC -> dongle -> robots wire format (docs/architecture.md section 6), byte-exact.
 
 Frame (little-endian):
 

@@ -1,4 +1,5 @@
-"""Unicycle (v, w) <-> differential-drive wheel speeds in motor steps/s (DESIGN section 3.5).
+"""Unicycle (v, w) <-> differential-drive wheel speeds in motor steps/s
+(docs/architecture.md section 3.5).
 
     v_left  = v - w * lw / 2          v_right = v + w * lw / 2            (m/s)
     steps/s = v_wheel / (pi * dw) * steps_per_revolution, rounded, clamped to +-max_wheel_steps

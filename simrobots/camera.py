@@ -1,4 +1,5 @@
-"""Simulated overhead camera: renders the robots' IR LEDs from their true poses (DESIGN 5, 11).
+"""Simulated overhead camera: renders the robots' IR LEDs from their true poses
+(docs/architecture.md sections 5, 11).
 
 Each robot carries three LEDs in its body frame (x forward, y left), millimetres: R = (-18, 0),
 F = (+18, 0) always on, C = (-18, +15) showing its codeword. Robot i shows bit
@@ -34,7 +35,7 @@ import numpy as np
 from tracker.camera_model import CameraModel
 from tracker.frames import Frame
 
-# LED positions in the body frame, metres, in the order R, F, C (DESIGN 5).
+# LED positions in the body frame, metres, in the order R, F, C (docs/architecture.md section 5).
 LED_BODY = np.array([[-0.018, 0.0], [0.018, 0.0], [-0.018, 0.015]], dtype=np.float64)
 LED_R, LED_F, LED_C = 0, 1, 2
 LED_NAMES = "RFC"

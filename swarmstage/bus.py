@@ -1,4 +1,5 @@
-"""The zenoh bus: key expressions, session configuration, liveliness (DESIGN 7).
+"""The zenoh bus: key expressions, session configuration, liveliness
+(docs/architecture.md section 7).
 
 Topology of a run: the first session listens on the configured endpoint (default
 ``tcp/127.0.0.1:7447``); every other session connects there. Connecting peers also listen on an
@@ -48,7 +49,7 @@ class BusError(ValueError):
 
 @dataclass(frozen=True)
 class Keys:
-    """The key expressions of one arena (DESIGN 7)."""
+    """The key expressions of one arena (docs/architecture.md section 7)."""
 
     arena: str
     frame: str  # camera/frame: FrameMsg, camera node or simrobots -> tracker, monitor

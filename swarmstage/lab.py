@@ -663,7 +663,8 @@ class LabRun:
                 core.valid[:] = False  # no fresh poses: every robot stands still
                 self.stats.stale_ticks += 1
             core.step(tick, now)
-            # the wall-clock tick for the monitor's timeline (DESIGN 2: monotonic time here)
+            # the wall-clock tick for the monitor's timeline (docs/architecture.md section 2:
+            # monotonic time here)
             node.publish(node.keys.clock, ClockMsg(tick, now, period))
 
         node.spin_periodic(period, on_tick, stop)

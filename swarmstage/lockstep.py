@@ -1,4 +1,4 @@
-"""Lockstep on simulated time over the real bus (DESIGN 7).
+"""Lockstep on simulated time over the real bus (docs/architecture.md section 7).
 
 Protocol of one control tick k (period dt, sim time t_k = k dt):
 

@@ -1,4 +1,5 @@
-"""Bus payloads: one frozen dataclass per message, packed little-endian binary (DESIGN 7).
+"""Bus payloads: one frozen dataclass per message, packed little-endian binary
+(docs/architecture.md section 7).
 
 Every payload starts with a 4-byte ASCII magic and a u16 version (``VERSION``), then a fixed
 header, then (for the per-robot messages) a packed array of fixed-size records. There is no

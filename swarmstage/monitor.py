@@ -1,4 +1,4 @@
-"""The rerun monitor: log bus messages as rerun entities (DESIGN 8).
+"""The rerun monitor: log bus messages as rerun entities (docs/architecture.md section 8).
 
 Entity paths mirror the bus keys:
     arena/bounds               LineStrips2D, static: the arena rectangle

@@ -14,7 +14,8 @@ from swarmstage.shows import LoadedShow
 
 
 def record_trace(path: str | Path, trace: dict[str, np.ndarray], show: LoadedShow) -> None:
-    """Log every control tick of ``trace`` (DESIGN section 9 layout) to the .rrd ``path``:
+    """Log every control tick of ``trace`` (the layout of docs/architecture.md section 9) to the
+    .rrd ``path``:
     robots, headings, trails, goals with assignment lines, the step's pattern outlines,
     minimum separation and step changes as events."""
     from swarmstage.messages import PatternsMsg

@@ -40,7 +40,7 @@ class SimOptions:
 
 @dataclass
 class Transition:
-    """Figures of one show step, from its start to convergence (DESIGN section 10)."""
+    """Figures of one show step, from its start to convergence (docs/architecture.md section 10)."""
 
     step: int
     name: str
@@ -206,7 +206,7 @@ class Meter:
 
 
 class TraceRecorder:
-    """The --trace arrays of DESIGN section 9, one row per control tick."""
+    """The --trace arrays of docs/architecture.md section 9, one row per control tick."""
 
     def __init__(self, ids: np.ndarray, radius: np.ndarray) -> None:
         self.ids = ids

@@ -1,4 +1,4 @@
-"""The tracker: frames in, robot poses with locked IDs out (DESIGN 5).
+"""The tracker: frames in, robot poses with locked IDs out (docs/architecture.md section 5).
 
 Per frame: validate the image, detect blobs (``tracker.detect``), map their centroids to arena
 metres (``CameraModel``: undistortion, inverse homography), pair R/F with C and associate them to

@@ -121,7 +121,8 @@ def _matrix(m: np.ndarray) -> str:
 
 
 def arena_toml(arena: ArenaConfig, camera: CameraConfig, homography: np.ndarray, note: str) -> str:
-    """arena.toml text (DESIGN 11) with ``homography`` replacing the camera's."""
+    """arena.toml text (docs/architecture.md section 11) with ``homography`` replacing the
+    camera's."""
     return "\n".join(
         [
             f"# {note}",

@@ -27,7 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def fleet_toml(codes: list[str], bit_period: float, robot_type: str) -> str:
-    """The fleet.toml text: ids 1..N, address = id, one code each (DESIGN 11)."""
+    """The fleet.toml text: ids 1..N, address = id, one code each
+    (docs/architecture.md section 11)."""
     L = len(codes[0])
     lines = [
         f"# LED codebook: {len(codes)} robots, {L}-bit cyclic codes (`swarmstage codes`): every",

@@ -1,7 +1,8 @@
 """`swarmstage goals`: the goals a show (or one drawn pattern) gives for N robots.
 
-Prints one line per step (goals per pattern and the quality figures of DESIGN section 10),
-optionally writes them as JSON (``--out``) and draws them like the paper's Fig. 1 (``--plot``).
+Prints one line per step (goals per pattern and the quality figures of
+docs/architecture.md section 10), optionally writes them as JSON (``--out``) and draws them like
+the paper's Fig. 1 (``--plot``).
 """
 
 from __future__ import annotations

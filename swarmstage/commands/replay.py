@@ -1,4 +1,4 @@
-"""`swarmstage replay SOURCE`: run the tracker over a recording (DESIGN 9).
+"""`swarmstage replay SOURCE`: run the tracker over a recording (docs/architecture.md section 9).
 
 SOURCE is a recording (a folder of PNG frames with ``frames.csv``, or an FFV1 video with its
 sidecar). ``--fleet`` / ``--arena`` override the config files; ``--poses-out F.csv`` writes one row

@@ -1,5 +1,5 @@
 """The simulator node: the world, the simulated camera, the robots' firmware behind a pty, and
-the lockstep clock (DESIGN 7).
+the lockstep clock (docs/architecture.md section 7).
 
 One control tick k (period dt, camera at ``fps``, so ``fps * dt`` frames per tick):
 publish the clock tick with the last frame published; wait for the planner's commands of tick k

@@ -1,4 +1,5 @@
-"""SSR1 codec: golden bytes written from the DESIGN section 6 table, round trips, rejection."""
+"""SSR1 codec: golden bytes written from the docs/architecture.md section 6 table, round trips,
+rejection."""
 
 from __future__ import annotations
 

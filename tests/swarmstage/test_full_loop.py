@@ -167,7 +167,7 @@ for frame, stamp, rows in got:
 
 
 def test_outside_client_reads_poses_of_a_running_simulation(epuck, tmp_path):
-    """A separate process using only zenoh and the README's byte layout decodes the poses."""
+    """A separate process using only zenoh and the byte layout of docs/bus.md decodes the poses."""
     show = load_show("paper", robots=4)
     stack = Stack.build(epuck, show, 4, SimOptions(seed=4, duration=6.0))
     script = tmp_path / "client.py"

@@ -1,4 +1,4 @@
-"""`swarmstage sim` end to end: every output file of DESIGN section 9."""
+"""`swarmstage sim` end to end: every output file of docs/architecture.md section 9."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Scenario tests: the paper's show on the real loop (ideal: planner on the simulated truth).
 
-They check the physics of DESIGN section 10: zero contacts and zero wheel-limit breaches, every
-step converges, each transition within 2x its bound + 2 s.
+They check the physics of docs/architecture.md section 10: zero contacts and zero wheel-limit
+breaches, every step converges, each transition within 2x its bound + 2 s.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def test_paper_show_small_fleets(epuck, robots):
     result = run_ideal(epuck, show, robots, SimOptions(seed=robots))
     _check_run(result)
     assert len(result.transitions) == len(show.show.steps)
-    # the trace follows DESIGN section 9's layout
+    # the trace follows docs/architecture.md section 9's layout
     tr = result.trace
     T = tr["t"].shape[0]
     assert tr["pose"].shape == (T, robots, 3)
