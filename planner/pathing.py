@@ -1,0 +1,553 @@
+"""Shortest paths around static obstacles: the preferred velocity of a goal behind an obstacle.
+
+docs/architecture.md section 13: "a goal behind an obstacle is reached: v_pref follows the
+shortest path around the inflated obstacles (visibility graph), not the straight line". This
+module is the pure geometry of that sentence; ORCA's obstacle half-planes (which keep robots off
+the obstacles whatever v_pref says) are elsewhere.
+
+Geometry (all in arena metres, arena frame of section 2)
+---------------------------------------------------------
+*Obstacles* are (k, 2) vertex arrays, counter-clockwise (either orientation is accepted), as
+RVO2's addObstacle; 2 points are a wall segment.
+
+*Inflation.* A robot of radius r keeps its disc ``clearance`` = r + eps_max clear of an obstacle
+iff its centre stays outside the obstacle's Minkowski sum with a disc of that radius -- a shape
+with round corners. It is approximated by shapely's round-join buffer, with two choices that
+make the approximation err on the safe side and stay cheap:
+
+- The buffer distance ``inflation`` is enlarged until the polygon *circumscribes* the round
+  corners (every boundary point at least ``clearance`` from the obstacle; GEOS puts the fillet
+  vertices on the circle, so its chords would otherwise cut up to clearance (1 - cos) inside).
+  With ``quad_segs`` = 2 (45 degree chords) that is clearance / cos(22.5 deg), 8 % (4.5 mm for the
+  e-puck) more than the clearance at mid-chord, nothing at the vertices.
+- Mitre joins were not chosen: a mitre corner sticks out by clearance (sqrt(2) - 1) at a right
+  angle and up to the mitre limit at acute ones, which lengthens every path round a corner and
+  can close gaps between obstacles that a robot fits through. Round joins with 2 chords per
+  quarter turn cost 3 vertices per right-angled corner instead of 1; the per-tick cost grows
+  with the edge count, and stays at a few ms (see :meth:`GoalPaths.waypoints`).
+
+Overlapping inflated obstacles are merged (unary union; a closed-off pocket becomes a hole).
+
+*Visibility graph.* Waypoints are the vertices of the obstacles inflated by ``inflation +
+margin`` (same construction, ``margin`` 1 mm further out) where the inflated obstacle is convex,
+i.e. where free space is reflex -- the only corners a shortest path bends at -- and that lie in
+the arena box ``|x| <= arena_half``. A robot standing on a waypoint is outside the inflated
+obstacle by the margin, not touching it. A segment is *visible* iff it does not cross the
+interior of the ``inflation``-inflated obstacles: tested against all their edges at once
+(vectorised cross products: the segment's interior meets a closed edge while its end points lie
+strictly on either side of the edge's line; this is conservative when a segment grazes a
+vertex exactly, and catches a segment that enters and leaves exactly through two vertices).
+Vertex-to-vertex shortest distances come from scipy.sparse.csgraph.dijkstra over the visible
+pairs, once per obstacle set (:meth:`Paths.build`).
+
+*Goals* (:meth:`Paths.for_goals`, once per goal set): the shortest distance from every waypoint
+to every goal, min over the waypoints u that see the goal of |goal - u| + graph(u, v), as an
+(m, V) table.
+
+*Per tick* (:meth:`GoalPaths.waypoints`, vectorised over robots): the goal itself when the
+straight segment is visible, else the visible waypoint v minimising |p - v| + dist(v, goal):
+the candidates are sorted by that cost (a lower bound of the path through them) and tested for
+visibility a few at a time, so the first visible one is the optimum and a robot usually needs
+one batch of tests. A robot at (within 0.1 um of) a waypoint skips it, which makes the next
+waypoint of the path the choice.
+
+Special cases, none of which gives a NaN
+-----------------------------------------
+- A robot *inside* the inflated obstacles (pushed there by a neighbour, or tracker noise) is
+  routed from its *exit point*, the nearest free point (on the margin-inflated boundary); its
+  v_pref points halfway between the way out (to the exit point) and the path direction there,
+  so it leaves the band while making progress instead of stepping sideways first.
+- A *goal inside* an inflated obstacle (goals are kept out of them elsewhere; this must not
+  crash) is replaced by its exit point: robots assigned to it are led to, and stop at, the free
+  point nearest to it (``GoalPaths.targets``, ``GoalPaths.goal_inside``).
+- A goal *unreachable* from a robot (enclosed pocket, or the arena cut in two): no path exists;
+  v_pref is eq. 5 along the straight line as without obstacles (the avoidance keeps the robot
+  off the obstacle) and :meth:`GoalPaths.path_length` is inf.
+
+Preferred velocity: eq. 5 (``planner.control.preferred_velocity``, identical numbers) when the
+waypoint is the goal; towards an intermediate waypoint, Vp min(1, L / Ka) along the segment,
+with L the remaining path length -- full speed through the corners (L > Ka), and the same speed
+as eq. 5 where the waypoint becomes the goal (L = d there), so the speed has no step.
+
+Goals that move every tick (animations with obstacles, rare): :meth:`Paths.preferred_velocity`
+takes per-robot targets, gives the robots that see their target eq. 5 at once and builds the
+goal table only for the targets of the others, so the per-tick cost grows with the number of
+blocked robots (about one ``for_goals`` of that many goals).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import shapely
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+from shapely.geometry import LineString, Polygon, box
+from shapely.geometry.base import BaseGeometry
+from shapely.geometry.polygon import orient
+
+from planner.control import preferred_velocity as straight_preferred_velocity
+
+DEFAULT_MARGIN = 1e-3  # m: waypoints this far outside the inflated obstacles
+DEFAULT_QUAD_SEGS = 2  # chords per quarter circle of the round inflation
+AT_WAYPOINT = 1e-7  # m: a robot this close to a waypoint has reached it
+_CHUNK = 1 << 20  # elements of one (segments x edges) block of the visibility test
+_FIRST_BATCH = 4  # candidates tested per robot in the first round; doubles each round
+
+
+@dataclass(frozen=True, eq=False)
+class Paths:
+    """The inflated obstacles and their visibility graph, for one obstacle set.
+
+    obstacles:  the obstacles as given, each (k, 2) float64 m
+    clearance:  robot radius + eps_max, m: the distance the robot's centre keeps from obstacles
+    arena_half: (2,) m, arena half extent; waypoints lie in |x| <= arena_half
+    inflation:  buffer distance actually used, m (>= clearance: the circumscribing polygon)
+    margin:     waypoints lie this far outside the inflated obstacles, m
+    inflated:   the merged inflated obstacles, clipped to the arena (for drawing, tests)
+    vertices:   (V, 2) m, the waypoints (convex corners of the margin-inflated obstacles)
+    graph_distance: (V, V) m, shortest path between waypoints (inf when disconnected)
+    edge_start, edge_end: (E, 2) m, the edges of ``inflated`` a visible segment may not cross
+    """
+
+    obstacles: tuple[np.ndarray, ...]
+    clearance: float
+    arena_half: np.ndarray
+    inflation: float
+    margin: float
+    inflated: BaseGeometry
+    vertices: np.ndarray
+    graph_distance: np.ndarray
+    edge_start: np.ndarray
+    edge_end: np.ndarray
+    _solid: BaseGeometry = field(repr=False)  # unclipped inflated union (prepared)
+    _free: BaseGeometry = field(repr=False)  # arena box minus the margin-inflated union
+
+    @classmethod
+    def build(
+        cls,
+        obstacles: Sequence[np.ndarray],
+        *,
+        clearance: float,
+        arena_half: np.ndarray | Sequence[float],
+        margin: float = DEFAULT_MARGIN,
+        quad_segs: int = DEFAULT_QUAD_SEGS,
+    ) -> Paths:
+        """Inflate, merge and clip the obstacles and build their visibility graph.
+
+        obstacles: sequence of (k, 2) vertex arrays, m (k >= 3 a polygon, k == 2 a wall).
+        clearance: robot radius + eps_max, m (> 0). arena_half: (2,) m (> 0).
+        margin: m (>= 0). quad_segs: chords per quarter circle (>= 1).
+        Raises ValueError naming the obstacle (its index) for a malformed one.
+        """
+        half = np.asarray(arena_half, dtype=np.float64).reshape(-1)
+        if half.shape != (2,) or not np.all(np.isfinite(half)) or np.any(half <= 0):
+            raise ValueError(f"arena_half must be two positive numbers (m), got {arena_half!r}")
+        if not (math.isfinite(clearance) and clearance > 0):
+            raise ValueError(f"clearance must be > 0 m, got {clearance!r}")
+        if not (math.isfinite(margin) and margin >= 0):
+            raise ValueError(f"margin must be >= 0 m, got {margin!r}")
+        if int(quad_segs) < 1:
+            raise ValueError(f"quad_segs must be >= 1, got {quad_segs!r}")
+        shapes, arrays = [], []
+        for i, ob in enumerate(obstacles):
+            pts = np.asarray(ob, dtype=np.float64)
+            if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
+                raise ValueError(f"obstacle[{i}]: need a (k, 2) array with k >= 2, got {pts.shape}")
+            if not np.all(np.isfinite(pts)):
+                raise ValueError(f"obstacle[{i}]: coordinates must be finite")
+            geom = LineString(pts) if pts.shape[0] == 2 else Polygon(pts)
+            if geom.is_empty or geom.length == 0 or not geom.is_valid:
+                why = shapely.is_valid_reason(geom) if not geom.is_empty else "empty"
+                raise ValueError(f"obstacle[{i}]: not a simple polygon or wall ({why})")
+            shapes.append(geom)
+            arrays.append(pts.copy())
+        arena = box(-half[0], -half[1], half[0], half[1])
+        empty = np.zeros((0, 2))
+        if not shapes:
+            return cls(
+                obstacles=(),
+                clearance=float(clearance),
+                arena_half=half,
+                inflation=float(clearance),
+                margin=float(margin),
+                inflated=Polygon(),
+                vertices=empty,
+                graph_distance=np.zeros((0, 0)),
+                edge_start=empty,
+                edge_end=empty,
+                _solid=Polygon(),
+                _free=arena,
+            )
+        shapes_arr = np.array(shapes, dtype=object)
+        inflation = _circumscribing_distance(shapes_arr, clearance, int(quad_segs))
+        solid = shapely.unary_union(shapely.buffer(shapes_arr, inflation, quad_segs=quad_segs))
+        outer = shapely.unary_union(
+            shapely.buffer(shapes_arr, inflation + margin, quad_segs=quad_segs)
+        )
+        shapely.prepare(solid)
+        # Edges: clipped a little outside the arena, so that parts of walls beyond it add none.
+        reach = box(
+            -half[0] - clearance, -half[1] - clearance, half[0] + clearance, half[1] + clearance
+        )
+        blocking = _orient(solid.intersection(reach))
+        starts, ends = [], []
+        for ring in _rings(blocking):
+            starts.append(ring)
+            ends.append(np.roll(ring, -1, axis=0))
+        edge_start = np.vstack(starts) if starts else empty
+        edge_end = np.vstack(ends) if ends else empty
+
+        vertices = np.vstack([_convex_vertices(r) for r in _rings(_orient(outer))] or [empty])
+        keep = np.all(np.abs(vertices) <= half, axis=1)
+        keep &= ~shapely.contains_xy(solid, vertices[:, 0], vertices[:, 1])
+        vertices = vertices[keep]
+
+        v = vertices.shape[0]
+        if v:
+            i, j = np.triu_indices(v, k=1)
+            vis = _clear(vertices[i], vertices[j], edge_start, edge_end)
+            i, j = i[vis], j[vis]
+            w = np.hypot(*(vertices[i] - vertices[j]).T)
+            # csgraph treats an explicit 0 as no edge; coincident vertices get a tiny weight
+            graph = csr_matrix((np.maximum(w, 1e-15), (i, j)), shape=(v, v))
+            graph_distance = dijkstra(graph, directed=False)
+        else:
+            graph_distance = np.zeros((0, 0))
+        inflated = solid.intersection(arena)
+        return cls(
+            obstacles=tuple(arrays),
+            clearance=float(clearance),
+            arena_half=half,
+            inflation=float(inflation),
+            margin=float(margin),
+            inflated=inflated,
+            vertices=vertices,
+            graph_distance=graph_distance,
+            edge_start=edge_start,
+            edge_end=edge_end,
+            _solid=solid,
+            _free=arena.difference(outer),
+        )
+
+    # ------------------------------------------------------------------------------ queries
+    def visible(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """(n,) bool: segment starts[i] -> ends[i] ((n, 2) m each) crosses no inflated obstacle's
+        interior. A segment that starts inside an inflated obstacle is not visible."""
+        a = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
+        b = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
+        return _clear(a, b, self.edge_start, self.edge_end)
+
+    def inside(self, points: np.ndarray) -> np.ndarray:
+        """(n,) bool: points (n, 2) m strictly inside the inflated obstacles."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if self._solid.is_empty or pts.shape[0] == 0:
+            return np.zeros(pts.shape[0], dtype=bool)
+        return shapely.contains_xy(self._solid, pts[:, 0], pts[:, 1])
+
+    def exit_points(self, points: np.ndarray) -> np.ndarray:
+        """(n, 2) m: the nearest free point (outside the margin-inflated obstacles, in the
+        arena) to each of points (n, 2); a free point is its own. Without free space, the
+        points themselves."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if self._free.is_empty or pts.shape[0] == 0:
+            return pts.copy()
+        lines = shapely.shortest_line(self._free, shapely.points(pts))
+        return shapely.get_coordinates(lines).reshape(-1, 2, 2)[:, 0]
+
+    def for_goals(self, goals: np.ndarray) -> GoalPaths:
+        """The shortest-path table for a goal set, goals (m, 2) m. Cost about m V E cross
+        products (V waypoints, E edges): once per step, not per tick."""
+        g = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
+        if not np.all(np.isfinite(g)):
+            raise ValueError("goals must be finite")
+        inside = self.inside(g)
+        targets = g.copy()
+        if inside.any():
+            targets[inside] = self.exit_points(g[inside])
+        m, v = targets.shape[0], self.vertices.shape[0]
+        if v == 0 or m == 0:
+            distance = np.full((m, v), np.inf)
+        else:
+            gi, vi = np.divmod(np.arange(m * v), v)
+            seen = _clear(targets[gi], self.vertices[vi], self.edge_start, self.edge_end)
+            direct = np.full(m * v, np.inf)
+            direct[seen] = np.hypot(*(targets[gi[seen]] - self.vertices[vi[seen]]).T)
+            direct = direct.reshape(m, v)
+            # distance[j, v] = min_u direct[j, u] + graph[u, v], in blocks of goals
+            distance = np.empty((m, v))
+            step = max(1, _CHUNK // (v * v))
+            for s in range(0, m, step):
+                block = direct[s : s + step, :, None] + self.graph_distance[None, :, :]
+                distance[s : s + step] = block.min(axis=1)
+        return GoalPaths(self, g, targets, inside, distance)
+
+    def preferred_velocity(
+        self, positions: np.ndarray, targets: np.ndarray, *, vp: float, ka: float
+    ) -> np.ndarray:
+        """v_pref (n, 2) m/s for robots at positions (n, 2) m with per-robot targets (n, 2) m
+        that change every tick (the fallback for moving goals; module docstring): eq. 5 for
+        robots that see their target, a goal table only for the targets of the others."""
+        p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        t = np.asarray(targets, dtype=np.float64).reshape(-1, 2)
+        if p.shape != t.shape:
+            raise ValueError(f"positions and targets must both be (n, 2), got {p.shape}, {t.shape}")
+        if self.edge_start.shape[0] == 0:
+            return straight_preferred_velocity(p, t, vp=vp, ka=ka)
+        free = ~self.inside(p) & ~self.inside(t)
+        easy = free & self.visible(p, t)
+        out = np.empty_like(p)
+        out[easy] = straight_preferred_velocity(p[easy], t[easy], vp=vp, ka=ka)
+        hard = np.flatnonzero(~easy)
+        if hard.size:
+            table = self.for_goals(t[hard])
+            out[hard] = table.preferred_velocity(p[hard], np.arange(hard.size), vp=vp, ka=ka)
+        return out
+
+
+class Route(NamedTuple):
+    """Where each robot heads this tick (all (n,) or (n, 2), one row per robot).
+
+    waypoint:  (n, 2) m, the next point of the path (the target when it is in sight)
+    exit:      (n, 2) m, where the path starts: the robot's position, or its exit point
+               when it is inside an inflated obstacle
+    length:    (n,) m, remaining path length from the robot (inf when unreachable)
+    direct:    (n,) bool, the waypoint is the target
+    inside:    (n,) bool, the robot is inside an inflated obstacle
+    reachable: (n,) bool, a path exists (else the waypoint is the target, straight)
+    """
+
+    waypoint: np.ndarray
+    exit: np.ndarray
+    length: np.ndarray
+    direct: np.ndarray
+    inside: np.ndarray
+    reachable: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class GoalPaths:
+    """Shortest paths to one goal set (from :meth:`Paths.for_goals`).
+
+    goals:       (m, 2) m, as given
+    targets:     (m, 2) m, the goals, except that a goal inside an inflated obstacle is
+                 replaced by its nearest free point (robots are led there)
+    goal_inside: (m,) bool, which goals were inside
+    distance:    (m, V) m, shortest path length from each waypoint to each target (inf:
+                 unreachable)
+    """
+
+    paths: Paths
+    goals: np.ndarray
+    targets: np.ndarray
+    goal_inside: np.ndarray
+    distance: np.ndarray
+
+    def route(self, positions: np.ndarray, goal_index: np.ndarray) -> Route:
+        """The next waypoint of robots at positions (n, 2) m towards targets[goal_index]
+        ((n,) int in [0, m)), vectorised over robots (module docstring)."""
+        p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        gi = np.asarray(goal_index, dtype=np.int64).reshape(-1)
+        if gi.shape[0] != p.shape[0]:
+            raise ValueError(f"need one goal index per robot, got {gi.shape[0]} for {p.shape[0]}")
+        m = self.targets.shape[0]
+        if gi.size and (gi.min() < 0 or gi.max() >= m):
+            raise ValueError(f"goal_index must lie in [0, {m}), got {gi.min()}..{gi.max()}")
+        paths = self.paths
+        t = self.targets[gi]
+        n = p.shape[0]
+        inside = paths.inside(p)
+        start = p.copy()
+        if inside.any():
+            start[inside] = paths.exit_points(p[inside])
+        direct = paths.visible(start, t)
+        waypoint = t.copy()
+        length = np.hypot(*(t - start).T) if n else np.zeros(0)
+        reachable = direct.copy()
+        blocked = np.flatnonzero(~direct)
+        verts = paths.vertices
+        if blocked.size and verts.shape[0]:
+            sb = start[blocked]
+            to_vertex = np.hypot(
+                sb[:, None, 0] - verts[None, :, 0], sb[:, None, 1] - verts[None, :, 1]
+            )
+            cost = to_vertex + self.distance[gi[blocked]]
+            cost[to_vertex < AT_WAYPOINT] = np.inf  # reached: the next waypoint is the choice
+            choice = _first_visible(paths, sb, cost)
+            ok = choice >= 0
+            rows = blocked[ok]
+            waypoint[rows] = verts[choice[ok]]
+            length[rows] = cost[np.flatnonzero(ok), choice[ok]]
+            reachable[rows] = True
+        length = np.where(reachable, length, np.inf)
+        length = length + np.where(inside, np.hypot(*(start - p).T) if n else 0.0, 0.0)
+        return Route(waypoint, start, length, direct, inside, reachable)
+
+    def waypoints(self, positions: np.ndarray, goal_index: np.ndarray) -> np.ndarray:
+        """(n, 2) m: each robot's next waypoint (see :meth:`route`)."""
+        return self.route(positions, goal_index).waypoint
+
+    def path_length(self, positions: np.ndarray, goal_index: np.ndarray) -> np.ndarray:
+        """(n,) m: length of the shortest path from each robot to its target (inf when none)."""
+        return self.route(positions, goal_index).length
+
+    def preferred_velocity(
+        self, positions: np.ndarray, goal_index: np.ndarray, *, vp: float, ka: float
+    ) -> np.ndarray:
+        """(n, 2) m/s: v_pref along the path (module docstring). vp: Vp m/s, ka: Ka m.
+
+        Equal to planner.control.preferred_velocity(positions, targets) for every robot that
+        is in free space and sees its target (all of them without obstacles)."""
+        if not (vp > 0 and ka > 0):
+            raise ValueError(f"need Vp > 0 and Ka > 0 (got Vp={vp}, Ka={ka})")
+        p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        r = self.route(p, goal_index)
+        out = np.empty_like(p)
+        straight = (r.direct & ~r.inside) | ~r.reachable
+        out[straight] = straight_preferred_velocity(
+            p[straight], r.waypoint[straight], vp=vp, ka=ka
+        )
+        via = ~straight
+        if via.any():
+            onward = _unit(r.waypoint[via] - r.exit[via])
+            out_of = _unit(r.exit[via] - p[via])  # zero for robots in free space
+            heading = _unit(onward + out_of)
+            # onward + out_of cancel only if the path led back in, which a visible segment
+            # from the exit point cannot; fall back to the way out all the same
+            lost = ~np.any(heading != 0.0, axis=1)
+            heading[lost] = out_of[lost]
+            speed = vp * np.minimum(1.0, r.length[via] / ka)
+            out[via] = heading * speed[:, None]
+        return out
+
+    def path(self, position: np.ndarray, goal: int) -> np.ndarray:
+        """(k, 2) m: the whole path of one robot, from its position (and exit point, when it
+        is inside an inflated obstacle) through the waypoints to its target. For tests and
+        drawing (a Python loop over the waypoints, not for the control tick)."""
+        here = np.asarray(position, dtype=np.float64).reshape(1, 2)
+        idx = np.array([int(goal)])
+        points = [here[0].copy()]
+        for _ in range(self.paths.vertices.shape[0] + 2):
+            r = self.route(here, idx)
+            if r.inside[0]:
+                points.append(r.exit[0].copy())
+            points.append(r.waypoint[0].copy())
+            if r.direct[0] or not r.reachable[0]:
+                break
+            here = r.waypoint.copy()
+        return np.array(points)
+
+
+# ------------------------------------------------------------------------------------ helpers
+def _circumscribing_distance(shapes: np.ndarray, clearance: float, quad_segs: int) -> float:
+    """The buffer distance whose round-join polygons keep every boundary point >= clearance
+    from their obstacle. GEOS places fillet vertices on the circle and the chords' angles do
+    not depend on the distance, so the chord midpoints scale with it: one correction of
+    clearance / cos(pi / (4 quad_segs)) by the measured shortfall is exact."""
+    distance = clearance / math.cos(math.pi / (4 * quad_segs))
+    for _ in range(3):
+        rings = shapely.boundary(shapely.buffer(shapes, distance, quad_segs=quad_segs))
+        closest = float(np.min(shapely.distance(shapes, rings)))
+        if closest >= clearance * (1 - 1e-12):
+            break
+        distance *= clearance / closest * (1 + 1e-12)
+    return distance
+
+
+def _orient(geom: BaseGeometry) -> list[Polygon]:
+    """The polygons of geom, exteriors counter-clockwise and holes clockwise, so that the
+    obstacle lies to the left of every ring."""
+    out = []
+    for part in shapely.get_parts(geom):
+        if isinstance(part, Polygon) and not part.is_empty:
+            out.append(orient(part, sign=1.0))
+    return out
+
+
+def _rings(polygons: list[Polygon]) -> list[np.ndarray]:
+    """Each ring of the polygons as (k, 2) vertices without the closing repeat."""
+    rings = []
+    for poly in polygons:
+        for ring in (poly.exterior, *poly.interiors):
+            xy = np.asarray(ring.coords, dtype=np.float64)[:-1, :2]
+            if xy.shape[0] >= 3:
+                rings.append(xy)
+    return rings
+
+
+def _convex_vertices(ring: np.ndarray) -> np.ndarray:
+    """The vertices of a ring (obstacle to its left) where it turns left: convex corners of
+    the obstacle, reflex corners of free space."""
+    before = ring - np.roll(ring, 1, axis=0)
+    after = np.roll(ring, -1, axis=0) - ring
+    cross = before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]
+    norm = np.hypot(*before.T) * np.hypot(*after.T)
+    return ring[cross > 1e-9 * np.maximum(norm, 1e-300)]
+
+
+def _clear(a: np.ndarray, b: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> np.ndarray:
+    """(n,) bool: segment a[i] -> b[i] meets no edge ea[k] -> eb[k] in the way that crosses
+    into an obstacle: the edge (closed) meets the segment's line while a and b lie strictly
+    on either side of the edge's line. Blocks of at most _CHUNK segment-edge pairs."""
+    n, e = a.shape[0], ea.shape[0]
+    out = np.ones(n, dtype=bool)
+    if n == 0 or e == 0:
+        return out
+    ed = eb - ea
+    k0 = ed[:, 0] * ea[:, 1] - ed[:, 1] * ea[:, 0]  # (E,)
+    step = max(1, _CHUNK // e)
+    for s in range(0, n, step):
+        pa, pb = a[s : s + step], b[s : s + step]
+        d = pb - pa
+        c0 = (d[:, 0] * pa[:, 1] - d[:, 1] * pa[:, 0])[:, None]
+        dx, dy = d[:, 0, None], d[:, 1, None]
+        # edge end points against the segment's line
+        s1 = dx * ea[None, :, 1] - dy * ea[None, :, 0] - c0
+        s2 = dx * eb[None, :, 1] - dy * eb[None, :, 0] - c0
+        # segment end points against the edge's line
+        t1 = pa[:, 1, None] * ed[None, :, 0] - pa[:, 0, None] * ed[None, :, 1] - k0
+        t2 = pb[:, 1, None] * ed[None, :, 0] - pb[:, 0, None] * ed[None, :, 1] - k0
+        hit = (s1 * s2 <= 0.0) & (t1 * t2 < 0.0)
+        out[s : s + step] = ~hit.any(axis=1)
+    return out
+
+
+def _first_visible(paths: Paths, starts: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """(k,) int: for each start (k, 2), the visible waypoint of least cost (k, V), -1 when no
+    waypoint of finite cost is visible. Candidates in cost order, a growing batch per round."""
+    k, v = cost.shape
+    order = np.argsort(cost, axis=1, kind="stable")
+    ranked = np.take_along_axis(cost, order, axis=1)
+    choice = np.full(k, -1, dtype=np.int64)
+    pending = np.arange(k)
+    lo, batch = 0, _FIRST_BATCH
+    while pending.size and lo < v:
+        hi = min(v, lo + batch)
+        cols = order[pending, lo:hi]  # (p, b)
+        finite = np.isfinite(ranked[pending, lo:hi])
+        rows, cand = np.nonzero(finite)
+        seen = np.zeros(finite.shape, dtype=bool)
+        if rows.size:
+            seen[rows, cand] = _clear(
+                starts[pending[rows]],
+                paths.vertices[cols[rows, cand]],
+                paths.edge_start,
+                paths.edge_end,
+            )
+        hit = seen.any(axis=1)
+        first = np.argmax(seen, axis=1)
+        choice[pending[hit]] = cols[hit, first[hit]]
+        # the ranks are sorted: a row whose batch ended in inf has no finite candidate left
+        pending = pending[~hit & finite[:, -1]]
+        lo, batch = hi, 2 * batch
+    return choice
+
+
+def _unit(vec: np.ndarray) -> np.ndarray:
+    """Rows of vec (n, 2) scaled to unit length; zero rows stay zero."""
+    norm = np.hypot(vec[:, 0], vec[:, 1])
+    return vec / np.where(norm > 0.0, norm, 1.0)[:, None]
