@@ -33,23 +33,29 @@ margin`` (same construction, ``margin`` 1 mm further out) where the inflated obs
 i.e. where free space is reflex -- the only corners a shortest path bends at -- and that lie in
 the arena box ``|x| <= arena_half``. A robot standing on a waypoint is outside the inflated
 obstacle by the margin, not touching it. A segment is *visible* iff it does not cross the
-interior of the ``inflation``-inflated obstacles: tested against all their edges at once
-(vectorised cross products: the segment's interior meets a closed edge while its end points lie
-strictly on either side of the edge's line; this is conservative when a segment grazes a
-vertex exactly, and catches a segment that enters and leaves exactly through two vertices).
-Vertex-to-vertex shortest distances come from scipy.sparse.csgraph.dijkstra over the visible
-pairs, once per obstacle set (:meth:`Paths.build`).
+interior of the ``inflation``-inflated obstacles. Two tests, both exact up to rounding:
+
+- any segment (:meth:`Paths.visible`, robot to goal): against all E edges at once, blocked
+  where the segment's interior meets a closed edge while its end points lie strictly on either
+  side of the edge's line (conservative when a segment grazes a vertex exactly; it catches a
+  segment that enters and leaves exactly through two vertices);
+- a point to a waypoint (:meth:`Paths.sees_vertex`), O(log E): each waypoint's *view* is
+  precomputed -- the angles to all edge end points cut the circle into intervals within which
+  the nearest edge along a ray is always the same one -- and a point sees the waypoint iff it
+  lies on the waypoint's side of the nearest edge in its direction.
+
+Vertex-to-vertex shortest distances come from scipy.sparse.csgraph.dijkstra over the pairs that
+see each other, once per obstacle set (:meth:`Paths.build`).
 
 *Goals* (:meth:`Paths.for_goals`, once per goal set): the shortest distance from every waypoint
 to every goal, min over the waypoints u that see the goal of |goal - u| + graph(u, v), as an
 (m, V) table.
 
-*Per tick* (:meth:`GoalPaths.waypoints`, vectorised over robots): the goal itself when the
-straight segment is visible, else the visible waypoint v minimising |p - v| + dist(v, goal):
-the candidates are sorted by that cost (a lower bound of the path through them) and tested for
-visibility a few at a time, so the first visible one is the optimum and a robot usually needs
-one batch of tests. A robot at (within 0.1 um of) a waypoint skips it, which makes the next
-waypoint of the path the choice.
+*Per tick* (:meth:`GoalPaths.route`, vectorised over robots, no loop): the goal itself when the
+straight segment is visible, else, among the waypoints v the robot sees, the one minimising
+|p - v| + dist(v, goal) (a lower bound of the path through v: the waypoints are tested in that
+order, 4 per robot, then twice as many per round for robots that have seen none yet). A robot at (within 0.1 um of) a waypoint skips it, which makes the
+next waypoint of the path the choice.
 
 Special cases, none of which gives a NaN
 -----------------------------------------
@@ -95,8 +101,8 @@ from planner.control import preferred_velocity as straight_preferred_velocity
 DEFAULT_MARGIN = 1e-3  # m: waypoints this far outside the inflated obstacles
 DEFAULT_QUAD_SEGS = 2  # chords per quarter circle of the round inflation
 AT_WAYPOINT = 1e-7  # m: a robot this close to a waypoint has reached it
+_FIRST = 4  # cheapest waypoints tested per robot before all the others
 _CHUNK = 1 << 20  # elements of one (segments x edges) block of the visibility test
-_FIRST_BATCH = 4  # candidates tested per robot in the first round; doubles each round
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,6 +132,10 @@ class Paths:
     edge_end: np.ndarray
     _solid: BaseGeometry = field(repr=False)  # unclipped inflated union (prepared)
     _free: BaseGeometry = field(repr=False)  # arena box minus the margin-inflated union
+    _chain: np.ndarray = field(repr=False)  # (W, 2) ring vertices, each ring closed
+    _chain_edge: np.ndarray = field(repr=False)  # (W - 1,) bool: chain[k] -> chain[k+1] an edge
+    _view_events: np.ndarray = field(repr=False)  # (V (E + 2),) sorted angles + 8 j, rad
+    _view_lines: np.ndarray = field(repr=False)  # (V (E + 1), 3) nearest edge's line per interval
 
     @classmethod
     def build(
@@ -182,6 +192,10 @@ class Paths:
                 edge_end=empty,
                 _solid=Polygon(),
                 _free=arena,
+                _chain=empty,
+                _chain_edge=np.zeros(0, dtype=bool),
+                _view_events=np.zeros(0),
+                _view_lines=np.zeros((0, 3)),
             )
         shapes_arr = np.array(shapes, dtype=object)
         inflation = _circumscribing_distance(shapes_arr, clearance, int(quad_segs))
@@ -194,44 +208,48 @@ class Paths:
         reach = box(
             -half[0] - clearance, -half[1] - clearance, half[0] + clearance, half[1] + clearance
         )
-        blocking = _orient(solid.intersection(reach))
-        starts, ends = [], []
-        for ring in _rings(blocking):
-            starts.append(ring)
-            ends.append(np.roll(ring, -1, axis=0))
-        edge_start = np.vstack(starts) if starts else empty
-        edge_end = np.vstack(ends) if ends else empty
+        rings = _rings(_orient(solid.intersection(reach)))
+        edge_start = np.vstack(rings) if rings else empty
+        edge_end = np.vstack([np.roll(r, -1, axis=0) for r in rings]) if rings else empty
+        # the same edges as one chain of closed rings, for the segment test
+        chain = np.vstack([np.vstack([r, r[:1]]) for r in rings]) if rings else empty
+        chain_edge = np.ones(max(chain.shape[0] - 1, 0), dtype=bool)
+        chain_edge[np.cumsum([r.shape[0] + 1 for r in rings])[:-1] - 1] = False
 
         vertices = np.vstack([_convex_vertices(r) for r in _rings(_orient(outer))] or [empty])
         keep = np.all(np.abs(vertices) <= half, axis=1)
         keep &= ~shapely.contains_xy(solid, vertices[:, 0], vertices[:, 1])
         vertices = vertices[keep]
-
+        view_events, view_lines = _views(vertices, edge_start, edge_end)
         v = vertices.shape[0]
+        graph_distance = np.zeros((v, v))
         if v:
             i, j = np.triu_indices(v, k=1)
-            vis = _clear(vertices[i], vertices[j], edge_start, edge_end)
+            view = (vertices, view_events, view_lines)
+            # both ways, so that a pair on the edge of visibility counts only when it is clear
+            vis = _sees(vertices[i], j, *view) & _sees(vertices[j], i, *view)
             i, j = i[vis], j[vis]
             w = np.hypot(*(vertices[i] - vertices[j]).T)
-            # csgraph treats an explicit 0 as no edge; coincident vertices get a tiny weight
+            # csgraph takes an explicit 0 for no edge; coincident vertices get a tiny weight
             graph = csr_matrix((np.maximum(w, 1e-15), (i, j)), shape=(v, v))
             graph_distance = dijkstra(graph, directed=False)
-        else:
-            graph_distance = np.zeros((0, 0))
-        inflated = solid.intersection(arena)
         return cls(
             obstacles=tuple(arrays),
             clearance=float(clearance),
             arena_half=half,
             inflation=float(inflation),
             margin=float(margin),
-            inflated=inflated,
+            inflated=solid.intersection(arena),
             vertices=vertices,
             graph_distance=graph_distance,
             edge_start=edge_start,
             edge_end=edge_end,
             _solid=solid,
             _free=arena.difference(outer),
+            _chain=chain,
+            _chain_edge=chain_edge,
+            _view_events=view_events,
+            _view_lines=view_lines,
         )
 
     # ------------------------------------------------------------------------------ queries
@@ -240,7 +258,16 @@ class Paths:
         interior. A segment that starts inside an inflated obstacle is not visible."""
         a = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
         b = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
-        return _clear(a, b, self.edge_start, self.edge_end)
+        if a.shape != b.shape:
+            raise ValueError(f"starts and ends must both be (n, 2), got {a.shape}, {b.shape}")
+        return _clear(a, b, self._chain, self._chain_edge)
+
+    def sees_vertex(self, points: np.ndarray, vertex: np.ndarray) -> np.ndarray:
+        """(n,) bool: points (n, 2) m see waypoint ``vertex`` (n,) int (the segment between them
+        is visible), from the waypoints' precomputed views: O(log E) per pair."""
+        q = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        j = np.asarray(vertex, dtype=np.int64).reshape(-1)
+        return _sees(q, j, self.vertices, self._view_events, self._view_lines)
 
     def inside(self, points: np.ndarray) -> np.ndarray:
         """(n,) bool: points (n, 2) m strictly inside the inflated obstacles."""
@@ -274,7 +301,7 @@ class Paths:
             distance = np.full((m, v), np.inf)
         else:
             gi, vi = np.divmod(np.arange(m * v), v)
-            seen = _clear(targets[gi], self.vertices[vi], self.edge_start, self.edge_end)
+            seen = self.sees_vertex(targets[gi], vi)
             direct = np.full(m * v, np.inf)
             direct[seen] = np.hypot(*(targets[gi[seen]] - self.vertices[vi[seen]]).T)
             direct = direct.reshape(m, v)
@@ -377,11 +404,12 @@ class GoalPaths:
             )
             cost = to_vertex + self.distance[gi[blocked]]
             cost[to_vertex < AT_WAYPOINT] = np.inf  # reached: the next waypoint is the choice
-            choice = _first_visible(paths, sb, cost)
+            choice = _best_seen(paths, sb, cost)
             ok = choice >= 0
+            best = cost[np.arange(blocked.size), choice]
             rows = blocked[ok]
             waypoint[rows] = verts[choice[ok]]
-            length[rows] = cost[np.flatnonzero(ok), choice[ok]]
+            length[rows] = best[ok]
             reachable[rows] = True
         length = np.where(reachable, length, np.inf)
         length = length + np.where(inside, np.hypot(*(start - p).T) if n else 0.0, 0.0)
@@ -489,59 +517,125 @@ def _convex_vertices(ring: np.ndarray) -> np.ndarray:
     return ring[cross > 1e-9 * np.maximum(norm, 1e-300)]
 
 
-def _clear(a: np.ndarray, b: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> np.ndarray:
-    """(n,) bool: segment a[i] -> b[i] meets no edge ea[k] -> eb[k] in the way that crosses
-    into an obstacle: the edge (closed) meets the segment's line while a and b lie strictly
-    on either side of the edge's line. Blocks of at most _CHUNK segment-edge pairs."""
-    n, e = a.shape[0], ea.shape[0]
+def _clear(a: np.ndarray, b: np.ndarray, chain: np.ndarray, chain_edge: np.ndarray) -> np.ndarray:
+    """(n,) bool: segment a[i] -> b[i] ((n, 2) each) crosses no edge chain[k] -> chain[k+1]
+    (where chain_edge[k]) into an obstacle: blocked where the closed edge meets the segment's
+    line while a and b lie strictly on either side of the edge's line. The side of every chain
+    vertex against each segment's line is one (n, W) block; the few edges that straddle a
+    line are then tested against the segment. Blocks of at most _CHUNK pairs."""
+    n, w = a.shape[0], chain.shape[0]
     out = np.ones(n, dtype=bool)
-    if n == 0 or e == 0:
+    if n == 0 or w == 0:
         return out
-    ed = eb - ea
-    k0 = ed[:, 0] * ea[:, 1] - ed[:, 1] * ea[:, 0]  # (E,)
-    step = max(1, _CHUNK // e)
+    step = max(1, _CHUNK // w)
     for s in range(0, n, step):
         pa, pb = a[s : s + step], b[s : s + step]
         d = pb - pa
         c0 = (d[:, 0] * pa[:, 1] - d[:, 1] * pa[:, 0])[:, None]
-        dx, dy = d[:, 0, None], d[:, 1, None]
-        # edge end points against the segment's line
-        s1 = dx * ea[None, :, 1] - dy * ea[None, :, 0] - c0
-        s2 = dx * eb[None, :, 1] - dy * eb[None, :, 0] - c0
-        # segment end points against the edge's line
-        t1 = pa[:, 1, None] * ed[None, :, 0] - pa[:, 0, None] * ed[None, :, 1] - k0
-        t2 = pb[:, 1, None] * ed[None, :, 0] - pb[:, 0, None] * ed[None, :, 1] - k0
-        hit = (s1 * s2 <= 0.0) & (t1 * t2 < 0.0)
-        out[s : s + step] = ~hit.any(axis=1)
+        side = d[:, 0, None] * chain[None, :, 1] - d[:, 1, None] * chain[None, :, 0] - c0
+        straddle = (side[:, :-1] * side[:, 1:] <= 0.0) & chain_edge[None, :]
+        rows, cols = np.nonzero(straddle)
+        if rows.size == 0:
+            continue
+        ea, ed = chain[cols], chain[cols + 1] - chain[cols]
+        qa, qb = pa[rows] - ea, pb[rows] - ea
+        t1 = ed[:, 0] * qa[:, 1] - ed[:, 1] * qa[:, 0]
+        t2 = ed[:, 0] * qb[:, 1] - ed[:, 1] * qb[:, 0]
+        hit = t1 * t2 < 0.0
+        out[s + rows[hit]] = False
     return out
 
 
-def _first_visible(paths: Paths, starts: np.ndarray, cost: np.ndarray) -> np.ndarray:
-    """(k,) int: for each start (k, 2), the visible waypoint of least cost (k, V), -1 when no
-    waypoint of finite cost is visible. Candidates in cost order, a growing batch per round."""
+def _views(points: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """What each of points (P, 2) sees, for O(log E) visibility queries (:func:`_sees`).
+
+    The angles from a point to all edge end points cut the circle into intervals in which a
+    ray from the point crosses the same edges in the same order (edges do not cross), so the
+    nearest one, found with a ray at the interval's middle, is the nearest for every ray in
+    it. Returns the sorted angles per point with -pi and pi added, offset by 8 j for point j
+    and flattened ((P (E + 2),) rad: one searchsorted serves all points), and per interval
+    the nearest edge's line (a, b, c), (P (E + 1), 3), scaled so that a x + b y + c >= 0 on
+    the point's side ((0, 0, 1) where the rays meet no edge)."""
+    p_count, e = points.shape[0], ea.shape[0]
+    events = np.empty((p_count, e + 2))
+    lines = np.zeros((p_count, e + 1, 3))
+    lines[:, :, 2] = 1.0
+    if e == 0 or p_count == 0:
+        events[:, 0], events[:, 1:] = -np.pi, np.pi
+        offset = 8.0 * np.arange(p_count)[:, None]
+        return (events + offset).ravel(), lines.reshape(-1, 3)
+    ed = eb - ea
+    # edge lines: ed x (q - ea) = ed_x q_y - ed_y q_x - (ed_x ea_y - ed_y ea_x)
+    coef = np.column_stack([-ed[:, 1], ed[:, 0], ed[:, 1] * ea[:, 0] - ed[:, 0] * ea[:, 1]])
+    step = max(1, _CHUNK // ((e + 1) * e))
+    for s in range(0, p_count, step):
+        p = points[s : s + step]
+        wx = ea[None, :, 0] - p[:, None, 0]  # (P, E) edge starts from the point
+        wy = ea[None, :, 1] - p[:, None, 1]
+        ang = np.sort(np.arctan2(wy, wx), axis=1)
+        ev = np.concatenate(
+            [np.full((p.shape[0], 1), -np.pi), ang, np.full((p.shape[0], 1), np.pi)], axis=1
+        )
+        events[s : s + step] = ev
+        mid = 0.5 * (ev[:, :-1] + ev[:, 1:])  # (P, E + 1)
+        ux, uy = np.cos(mid)[:, :, None], np.sin(mid)[:, :, None]
+        # ray p + r u against edge ea + t ed (Cramer): den = u x ed, r = w x ed / den,
+        # t = w x u / den
+        den = ux * ed[None, None, :, 1] - uy * ed[None, None, :, 0]  # (P, E + 1, E)
+        r_num = (wx * ed[None, :, 1] - wy * ed[None, :, 0])[:, None, :]
+        t_num = wx[:, None, :] * uy - wy[:, None, :] * ux
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = r_num / den
+            t = t_num / den
+        hits = (den != 0.0) & (r > 0.0) & (t >= 0.0) & (t <= 1.0)
+        r = np.where(hits, r, np.inf)
+        first = np.argmin(r, axis=2)  # (P, E + 1)
+        seen = np.isfinite(np.take_along_axis(r, first[:, :, None], axis=2)[:, :, 0])
+        line = coef[first]  # (P, E + 1, 3)
+        own = line[..., 0] * p[:, None, 0] + line[..., 1] * p[:, None, 1] + line[..., 2]
+        line = line * np.where(own < 0.0, -1.0, 1.0)[..., None]
+        lines[s : s + step] = np.where(seen[..., None], line, lines[s : s + step])
+    offset = 8.0 * np.arange(p_count)[:, None]
+    return (events + offset).ravel(), lines.reshape(-1, 3)
+
+
+def _sees(
+    q: np.ndarray, j: np.ndarray, vertices: np.ndarray, events: np.ndarray, lines: np.ndarray
+) -> np.ndarray:
+    """(n,) bool: point q[i] sees vertices[j[i]]: it lies on the vertex's side of the nearest
+    edge in its direction (on that edge's line counts as seen: touching is not crossing)."""
+    n, v = q.shape[0], vertices.shape[0]
+    if n == 0 or v == 0:
+        return np.ones(n, dtype=bool)
+    per = lines.shape[0] // v  # E + 1 intervals per vertex
+    w = vertices[j]
+    alpha = np.arctan2(q[:, 1] - w[:, 1], q[:, 0] - w[:, 0])
+    pos = np.searchsorted(events, alpha + 8.0 * j, side="right") - 1 - (per + 1) * j
+    line = lines[per * j + np.clip(pos, 0, per - 1)]
+    return line[:, 0] * q[:, 0] + line[:, 1] * q[:, 1] + line[:, 2] >= 0.0
+
+
+def _best_seen(paths: Paths, starts: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """(k,) int: the waypoint of least cost (k, V) that each of starts (k, 2) sees, -1 when
+    it sees none of finite cost. The cost is a lower bound of the path through a waypoint, so
+    the first seen in cost order is the best: candidates are tested in batches of _FIRST,
+    then twice as many each round, only for the starts that have seen none yet."""
     k, v = cost.shape
+    choice = np.full(k, -1, dtype=np.int64)
     order = np.argsort(cost, axis=1, kind="stable")
     ranked = np.take_along_axis(cost, order, axis=1)
-    choice = np.full(k, -1, dtype=np.int64)
     pending = np.arange(k)
-    lo, batch = 0, _FIRST_BATCH
+    lo, batch = 0, _FIRST
     while pending.size and lo < v:
         hi = min(v, lo + batch)
-        cols = order[pending, lo:hi]  # (p, b)
+        cols = order[pending, lo:hi]
         finite = np.isfinite(ranked[pending, lo:hi])
         rows, cand = np.nonzero(finite)
-        seen = np.zeros(finite.shape, dtype=bool)
-        if rows.size:
-            seen[rows, cand] = _clear(
-                starts[pending[rows]],
-                paths.vertices[cols[rows, cand]],
-                paths.edge_start,
-                paths.edge_end,
-            )
+        seen = np.zeros(cols.shape, dtype=bool)
+        seen[rows, cand] = paths.sees_vertex(starts[pending[rows]], cols[rows, cand])
         hit = seen.any(axis=1)
-        first = np.argmax(seen, axis=1)
-        choice[pending[hit]] = cols[hit, first[hit]]
-        # the ranks are sorted: a row whose batch ended in inf has no finite candidate left
+        choice[pending[hit]] = cols[hit, np.argmax(seen[hit], axis=1)]
+        # ranks are sorted: a batch that ends in inf leaves no finite candidate behind it
         pending = pending[~hit & finite[:, -1]]
         lo, batch = hi, 2 * batch
     return choice
