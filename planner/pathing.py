@@ -54,8 +54,8 @@ to every goal, min over the waypoints u that see the goal of |goal - u| + graph(
 *Per tick* (:meth:`GoalPaths.route`, vectorised over robots, no loop): the goal itself when the
 straight segment is visible, else, among the waypoints v the robot sees, the one minimising
 |p - v| + dist(v, goal) (a lower bound of the path through v: the waypoints are tested in that
-order, 4 per robot, then twice as many per round for robots that have seen none yet). A robot at (within 0.1 um of) a waypoint skips it, which makes the
-next waypoint of the path the choice.
+order, 4 per robot, then twice as many per round for robots that have seen none yet). A robot
+at (within 0.1 um of) a waypoint skips it, which makes the next waypoint of the path the choice.
 
 Special cases, none of which gives a NaN
 -----------------------------------------
@@ -136,6 +136,9 @@ class Paths:
     _chain_edge: np.ndarray = field(repr=False)  # (W - 1,) bool: chain[k] -> chain[k+1] an edge
     _view_events: np.ndarray = field(repr=False)  # (V (E + 2),) sorted angles + 8 j, rad
     _view_lines: np.ndarray = field(repr=False)  # (V (E + 1), 3) nearest edge's line per interval
+
+    def __post_init__(self) -> None:
+        _freeze(self)
 
     @classmethod
     def build(
@@ -254,13 +257,13 @@ class Paths:
 
     # ------------------------------------------------------------------------------ queries
     def visible(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """(n,) bool: segment starts[i] -> ends[i] ((n, 2) m each) crosses no inflated obstacle's
-        interior. A segment that starts inside an inflated obstacle is not visible."""
+        """(n,) bool: segment starts[i] -> ends[i] ((n, 2) m each) does not meet the interior
+        of the inflated obstacles (touching their boundary is allowed)."""
         a = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
         b = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
         if a.shape != b.shape:
             raise ValueError(f"starts and ends must both be (n, 2), got {a.shape}, {b.shape}")
-        return _clear(a, b, self._chain, self._chain_edge)
+        return _clear(a, b, self._chain, self._chain_edge) & ~self.inside(a) & ~self.inside(b)
 
     def sees_vertex(self, points: np.ndarray, vertex: np.ndarray) -> np.ndarray:
         """(n,) bool: points (n, 2) m see waypoint ``vertex`` (n,) int (the segment between them
@@ -325,8 +328,7 @@ class Paths:
             raise ValueError(f"positions and targets must both be (n, 2), got {p.shape}, {t.shape}")
         if self.edge_start.shape[0] == 0:
             return straight_preferred_velocity(p, t, vp=vp, ka=ka)
-        free = ~self.inside(p) & ~self.inside(t)
-        easy = free & self.visible(p, t)
+        easy = self.visible(p, t)
         out = np.empty_like(p)
         out[easy] = straight_preferred_velocity(p[easy], t[easy], vp=vp, ka=ka)
         hard = np.flatnonzero(~easy)
@@ -374,6 +376,9 @@ class GoalPaths:
     goal_inside: np.ndarray
     distance: np.ndarray
 
+    def __post_init__(self) -> None:
+        _freeze(self)
+
     def route(self, positions: np.ndarray, goal_index: np.ndarray) -> Route:
         """The next waypoint of robots at positions (n, 2) m towards targets[goal_index]
         ((n,) int in [0, m)), vectorised over robots (module docstring)."""
@@ -391,7 +396,7 @@ class GoalPaths:
         start = p.copy()
         if inside.any():
             start[inside] = paths.exit_points(p[inside])
-        direct = paths.visible(start, t)
+        direct = _clear(start, t, paths._chain, paths._chain_edge)  # both ends are free
         waypoint = t.copy()
         length = np.hypot(*(t - start).T) if n else np.zeros(0)
         reachable = direct.copy()
@@ -436,9 +441,7 @@ class GoalPaths:
         r = self.route(p, goal_index)
         out = np.empty_like(p)
         straight = (r.direct & ~r.inside) | ~r.reachable
-        out[straight] = straight_preferred_velocity(
-            p[straight], r.waypoint[straight], vp=vp, ka=ka
-        )
+        out[straight] = straight_preferred_velocity(p[straight], r.waypoint[straight], vp=vp, ka=ka)
         via = ~straight
         if via.any():
             onward = _unit(r.waypoint[via] - r.exit[via])
@@ -639,6 +642,14 @@ def _best_seen(paths: Paths, starts: np.ndarray, cost: np.ndarray) -> np.ndarray
         pending = pending[~hit & finite[:, -1]]
         lo, batch = hi, 2 * batch
     return choice
+
+
+def _freeze(obj: object) -> None:
+    """Make the arrays of a frozen dataclass read-only too (they are shared, never copied)."""
+    for value in vars(obj).values():
+        for arr in value if isinstance(value, tuple) else (value,):
+            if isinstance(arr, np.ndarray):
+                arr.setflags(write=False)
 
 
 def _unit(vec: np.ndarray) -> np.ndarray:

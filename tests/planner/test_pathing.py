@@ -130,6 +130,29 @@ def test_bad_obstacles_are_refused_by_index():
         Paths.build([SQUARE], clearance=CLEARANCE, arena_half=(0.75,))
 
 
+def test_both_visibility_tests_agree_with_shapely():
+    paths = build(ARENA_OBSTACLES + [U_SHAPE * 0.5 + [0.45, -0.05]])
+    rng = np.random.default_rng(2)
+    a = rng.uniform(-0.75, 0.75, (3000, 2))
+    b = rng.uniform(-0.75, 0.75, (3000, 2))
+    solid = paths.inflated
+    shapely.prepare(solid)
+    # blocked iff the segment's interior meets the inflated obstacles' interior
+    lines = shapely.linestrings(np.stack([a, b], axis=1))
+    truth = ~shapely.relate_pattern(lines, solid, "T********")
+    assert 0.1 < truth.mean() < 0.9
+    np.testing.assert_array_equal(paths.visible(a, b), truth)
+    v = paths.vertices.shape[0]
+    q = free_points(paths, 100, seed=12)
+    qi, vi = np.divmod(np.arange(100 * v), v)
+    lines = shapely.linestrings(np.stack([q[qi], paths.vertices[vi]], axis=1))
+    truth = ~shapely.relate_pattern(lines, solid, "T********")
+    np.testing.assert_array_equal(paths.sees_vertex(q[qi], vi), truth)
+    np.testing.assert_array_equal(paths.visible(q[qi], paths.vertices[vi]), truth)
+    with pytest.raises(ValueError):
+        paths.vertices[0, 0] = 1.0  # read-only, like the dataclass
+
+
 # ------------------------------------------------------------------------------ path lengths
 def test_around_a_square_pillar():
     paths = build([SQUARE])
@@ -354,7 +377,9 @@ def test_closed_loop_from_behind_a_wall():
     table = paths.for_goals(goal[None])
     # round the right end cap: in at -45 deg, over 0 deg, out at 45 deg
     shortest = (
-        math.hypot(*(start - [0.3 + S45, -S45])) + 2 * CHORD + math.hypot(*([0.3 + S45, S45] - goal))
+        math.hypot(*(start - [0.3 + S45, -S45]))
+        + 2 * CHORD
+        + math.hypot(*([0.3 + S45, S45] - goal))
     )
     assert table.path_length(start[None], [0])[0] == pytest.approx(shortest, rel=1e-12)
     trajectory, arrival = integrate(table, start, 0, 400)
