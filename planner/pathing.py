@@ -18,8 +18,8 @@ make the approximation err on the safe side and stay cheap:
 - The buffer distance ``inflation`` is enlarged until the polygon *circumscribes* the round
   corners (every boundary point at least ``clearance`` from the obstacle; GEOS puts the fillet
   vertices on the circle, so its chords would otherwise cut up to clearance (1 - cos) inside).
-  With ``quad_segs`` = 2 (45 degree chords) that is clearance / cos(22.5 deg), 8 % (4.5 mm for the
-  e-puck) more than the clearance at mid-chord, nothing at the vertices.
+  With ``quad_segs`` = 2 (45 degree chords) that is clearance / cos(22.5 deg): the chords touch
+  the clearance circle at their middles, their ends stand 8 % (4.5 mm for the e-puck) beyond.
 - Mitre joins were not chosen: a mitre corner sticks out by clearance (sqrt(2) - 1) at a right
   angle and up to the mitre limit at acute ones, which lengthens every path round a corner and
   can close gaps between obstacles that a robot fits through. Round joins with 2 chords per
@@ -79,6 +79,14 @@ Goals that move every tick (animations with obstacles, rare): :meth:`Paths.prefe
 takes per-robot targets, gives the robots that see their target eq. 5 at once and builds the
 goal table only for the targets of the others, so the per-tick cost grows with the number of
 blocked robots (about one ``for_goals`` of that many goals).
+
+Use::
+
+    paths = Paths.build(obstacles, clearance=robot.radius + robot.max_tracking_error,
+                        arena_half=half_extent)                # once per obstacle set
+    table = paths.for_goals(goals.positions)                    # when the goals change
+    v_pref = table.preferred_velocity(positions, goal_index,    # every tick
+                                      vp=robot.preferred_speed, ka=robot.slowdown_distance)
 """
 
 from __future__ import annotations
@@ -101,7 +109,7 @@ from planner.control import preferred_velocity as straight_preferred_velocity
 DEFAULT_MARGIN = 1e-3  # m: waypoints this far outside the inflated obstacles
 DEFAULT_QUAD_SEGS = 2  # chords per quarter circle of the round inflation
 AT_WAYPOINT = 1e-7  # m: a robot this close to a waypoint has reached it
-_FIRST = 4  # cheapest waypoints tested per robot before all the others
+_FIRST = 4  # waypoints per robot in the first batch of visibility tests (doubling after)
 _CHUNK = 1 << 20  # elements of one (segments x edges) block of the visibility test
 
 
@@ -117,7 +125,8 @@ class Paths:
     inflated:   the merged inflated obstacles, clipped to the arena (for drawing, tests)
     vertices:   (V, 2) m, the waypoints (convex corners of the margin-inflated obstacles)
     graph_distance: (V, V) m, shortest path between waypoints (inf when disconnected)
-    edge_start, edge_end: (E, 2) m, the edges of ``inflated`` a visible segment may not cross
+    edge_start, edge_end: (E, 2) m, the edges a visible segment may not cross: the inflated
+                obstacles' rings (obstacle on their left), clipped a clearance beyond the arena
     """
 
     obstacles: tuple[np.ndarray, ...]
@@ -217,7 +226,8 @@ class Paths:
         # the same edges as one chain of closed rings, for the segment test
         chain = np.vstack([np.vstack([r, r[:1]]) for r in rings]) if rings else empty
         chain_edge = np.ones(max(chain.shape[0] - 1, 0), dtype=bool)
-        chain_edge[np.cumsum([r.shape[0] + 1 for r in rings])[:-1] - 1] = False
+        ends_of_rings = np.cumsum([r.shape[0] + 1 for r in rings], dtype=np.int64)
+        chain_edge[ends_of_rings[:-1] - 1] = False
 
         vertices = np.vstack([_convex_vertices(r) for r in _rings(_orient(outer))] or [empty])
         keep = np.all(np.abs(vertices) <= half, axis=1)
@@ -290,8 +300,8 @@ class Paths:
         return shapely.get_coordinates(lines).reshape(-1, 2, 2)[:, 0]
 
     def for_goals(self, goals: np.ndarray) -> GoalPaths:
-        """The shortest-path table for a goal set, goals (m, 2) m. Cost about m V E cross
-        products (V waypoints, E edges): once per step, not per tick."""
+        """The shortest-path table for a goal set, goals (m, 2) m: m V view look-ups and an
+        (m, V, V) min-plus product (V waypoints), once per step, not per tick."""
         g = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
         if not np.all(np.isfinite(g)):
             raise ValueError("goals must be finite")
@@ -391,14 +401,13 @@ class GoalPaths:
             raise ValueError(f"goal_index must lie in [0, {m}), got {gi.min()}..{gi.max()}")
         paths = self.paths
         t = self.targets[gi]
-        n = p.shape[0]
         inside = paths.inside(p)
         start = p.copy()
         if inside.any():
             start[inside] = paths.exit_points(p[inside])
         direct = _clear(start, t, paths._chain, paths._chain_edge)  # both ends are free
         waypoint = t.copy()
-        length = np.hypot(*(t - start).T) if n else np.zeros(0)
+        length = np.hypot(*(t - start).T)
         reachable = direct.copy()
         blocked = np.flatnonzero(~direct)
         verts = paths.vertices
@@ -417,7 +426,7 @@ class GoalPaths:
             length[rows] = best[ok]
             reachable[rows] = True
         length = np.where(reachable, length, np.inf)
-        length = length + np.where(inside, np.hypot(*(start - p).T) if n else 0.0, 0.0)
+        length = length + np.where(inside, np.hypot(*(start - p).T), 0.0)
         return Route(waypoint, start, length, direct, inside, reachable)
 
     def waypoints(self, positions: np.ndarray, goal_index: np.ndarray) -> np.ndarray:
@@ -457,8 +466,9 @@ class GoalPaths:
 
     def path(self, position: np.ndarray, goal: int) -> np.ndarray:
         """(k, 2) m: the whole path of one robot, from its position (and exit point, when it
-        is inside an inflated obstacle) through the waypoints to its target. For tests and
-        drawing (a Python loop over the waypoints, not for the control tick)."""
+        is inside an inflated obstacle) through the waypoints to its target; just the straight
+        line when the target is unreachable. For tests and drawing (a Python loop over the
+        waypoints, not for the control tick)."""
         here = np.asarray(position, dtype=np.float64).reshape(1, 2)
         idx = np.array([int(goal)])
         points = [here[0].copy()]

@@ -76,6 +76,9 @@ def test_inflation_circumscribes_the_round_offset():
     d = shapely.distance(square, shapely.points(paths.vertices))
     np.testing.assert_allclose(d, R, rtol=1e-9)
     assert paths.edge_start.shape == (12, 2)
+    finer = Paths.build([SQUARE], clearance=CLEARANCE, arena_half=HALF, quad_segs=4)
+    assert finer.inflation == pytest.approx(CLEARANCE / math.cos(math.pi / 16), rel=1e-12)
+    assert finer.vertices.shape == (20, 2)
 
 
 def test_inflation_of_acute_and_slanted_shapes_keeps_the_clearance():
@@ -115,6 +118,14 @@ def test_clipped_to_the_arena():
     paths = build([wall])
     assert np.all(np.abs(paths.vertices) <= 0.75)
     assert paths.inflated.bounds[0] == pytest.approx(-0.75)
+    # an obstacle wholly outside the arena changes nothing
+    paths = build([np.array([[0.9, 0.9], [1.2, 0.9], [1.2, 1.2]])])
+    assert paths.vertices.shape == (0, 2) and paths.edge_start.shape == (0, 2)
+    robots, goals = np.array([[0.5, 0.5], [-0.2, 0.1]]), np.array([[-0.5, 0.5], [0.3, 0.3]])
+    np.testing.assert_array_equal(
+        paths.for_goals(goals).preferred_velocity(robots, [0, 1], vp=VP, ka=KA),
+        preferred_velocity(robots, goals, vp=VP, ka=KA),
+    )
 
 
 def test_bad_obstacles_are_refused_by_index():
