@@ -352,7 +352,7 @@ class Route(NamedTuple):
     """Where each robot heads this tick (all (n,) or (n, 2), one row per robot).
 
     waypoint:  (n, 2) m, the next point of the path (the target when it is in sight)
-    exit:      (n, 2) m, where the path starts: the robot's position, or its exit point
+    start:     (n, 2) m, where the path starts: the robot's position, or its exit point
                when it is inside an inflated obstacle
     length:    (n,) m, remaining path length from the robot (inf when unreachable)
     direct:    (n,) bool, the waypoint is the target
@@ -361,7 +361,7 @@ class Route(NamedTuple):
     """
 
     waypoint: np.ndarray
-    exit: np.ndarray
+    start: np.ndarray
     length: np.ndarray
     direct: np.ndarray
     inside: np.ndarray
@@ -453,8 +453,8 @@ class GoalPaths:
         out[straight] = straight_preferred_velocity(p[straight], r.waypoint[straight], vp=vp, ka=ka)
         via = ~straight
         if via.any():
-            onward = _unit(r.waypoint[via] - r.exit[via])
-            out_of = _unit(r.exit[via] - p[via])  # zero for robots in free space
+            onward = _unit(r.waypoint[via] - r.start[via])
+            out_of = _unit(r.start[via] - p[via])  # zero for robots in free space
             heading = _unit(onward + out_of)
             # onward + out_of cancel only if the path led back in, which a visible segment
             # from the exit point cannot; fall back to the way out all the same
@@ -475,7 +475,7 @@ class GoalPaths:
         for _ in range(self.paths.vertices.shape[0] + 2):
             r = self.route(here, idx)
             if r.inside[0]:
-                points.append(r.exit[0].copy())
+                points.append(r.start[0].copy())
             points.append(r.waypoint[0].copy())
             if r.direct[0] or not r.reachable[0]:
                 break
