@@ -3,6 +3,8 @@ and goals that land in regions of their own colour in proportion to area."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -204,3 +206,20 @@ def test_errors(tmp_path):
         color_image(ok, BOX, max_colors=0)
     with pytest.raises(PatternError, match="fit box must have x_max > x_min"):
         color_image(ok, [1, 0, 0, 1])
+
+
+def test_the_shipped_flower(epuck):
+    path = Path(__file__).resolve().parents[2] / "config" / "shows" / "assets" / "flower.png"
+    patterns = color_image(path, BOX, min_spacing=epuck.min_goal_spacing)
+    # petals, pot, centre, stem with leaves: one region each, in the drawn colours
+    assert [p.color for p in patterns] == [
+        (220, 40, 40),
+        (30, 90, 200),
+        (255, 200, 0),
+        (40, 170, 60),
+    ]
+    assert all(len(p.polygons()) == 1 for p in patterns)
+    assert len(patterns[0].polygons()[0].interiors) == 1  # the petals ring the centre
+    validate_step(Step("flower", 1.0, tuple(patterns)), np.array([0.75, 0.75]))
+    counts = np.bincount(generate_goals(patterns, 10, seed=0).pattern)
+    assert counts.tolist() == [7, 1, 1, 1]

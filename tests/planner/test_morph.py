@@ -5,6 +5,9 @@ closest approach, and the errors."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -224,3 +227,39 @@ def test_errors(tmp_path, epuck):
     seq = make_sequence(patterns, 2.0)
     with pytest.raises(MorphError, match=r"frame 0: the goal hook gave \(3, 2\), not \(4, 2\)"):
         frame_goals(seq, 4, lloyd=lambda p, n, init, seed, ms: np.zeros((3, 2)))
+
+
+ASSETS = Path(__file__).resolve().parents[2] / "config" / "shows" / "assets"
+
+
+def test_the_shipped_walk_loops_and_matches_its_script(tmp_path):
+    files = sorted((ASSETS / "walk").glob("*.png"))
+    assert [f.name for f in files] == [f"{k:03d}.png" for k in range(10)]
+    box = [-0.5, -0.65, 0.5, 0.65]
+    frames = load_frames(files, 127, box, (255, 255, 255))
+    gif = load_gif(ASSETS / "walk.gif", 127, box, (255, 255, 255))
+    for a, b in zip(frames, gif, strict=True):
+        assert a.geometry.symmetric_difference(b.geometry).area < 1e-9
+    # one outline per frame (the head joins the torso), of similar size
+    assert all(len(p.polygons()) == 1 for p in frames)
+    areas = np.array([p.area for p in frames])
+    assert areas.max() / areas.min() < 1.4
+    # the step repeats: the change from the last frame back to the first is like any other
+    change = [
+        frames[k].geometry.symmetric_difference(frames[(k + 1) % 10].geometry).area
+        for k in range(10)
+    ]
+    assert change[-1] <= 1.2 * max(change[:-1])
+    # the script regenerates the same pictures
+    subprocess.run(
+        [
+            sys.executable,
+            str(ASSETS.parents[2] / "scripts" / "make_anim_assets.py"),
+            "--out",
+            str(tmp_path),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    for name in [f"walk/{k:03d}.png" for k in range(10)] + ["flower.png"]:
+        assert np.array_equal(cv2.imread(str(tmp_path / name)), cv2.imread(str(ASSETS / name)))
