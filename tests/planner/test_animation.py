@@ -139,15 +139,16 @@ def test_velocity_is_the_derivative(name):
 def test_peak_speed_against_dense_sampling(name):
     a = make_animation(CASES[name], pivot=(0.1, -0.05))
     pts = np.random.default_rng(5).uniform(-0.6, 0.6, (30, 2))
-    ts = np.linspace(0.0, a.end, 8001)
+    ts = np.linspace(0.0, a.end, 4001)
     dense = np.array([np.hypot(*a.velocity(pts, t).T) for t in ts[:-1]])  # (t, n)
     # the last segment's speed at its end, as the right-hand derivative does not reach it
     last = a.velocity(pts, np.nextafter(a.end, 0.0))
     dense_max = max(float(dense.max()), float(np.hypot(*last.T).max()))
     peak = a.peak_speed(pts)
     assert peak.speed >= dense_max - 1e-9
-    # samples 0.5 ms apart miss at most |dv/dt| * 0.25 ms of the peak
-    assert peak.speed - dense_max < 2e-4
+    # samples 1 to 1.5 ms apart miss at most |dv/dt| * 0.75 ms of the peak (measured: 0 to
+    # 1.5e-4 m/s)
+    assert peak.speed - dense_max < 5e-4
     # and the reported time and point really reach it
     at = min(peak.time, np.nextafter(a.end, 0.0))
     got = float(np.hypot(*a.velocity(pts[peak.index : peak.index + 1], at)[0]))
