@@ -56,7 +56,7 @@ import numpy as np
 from shapely import affinity
 from shapely.geometry.base import BaseGeometry
 
-# max_goal_speed defaults to this fraction of the robot type's vmax (docs/architecture.md s. 12)
+# max_goal_speed defaults to this fraction of vmax (docs/architecture.md section 12)
 MAX_GOAL_SPEED_FRACTION = 0.5
 
 _SAMPLE_ROTATION = math.pi / 32  # rad of rotation between samples in the general case
