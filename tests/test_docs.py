@@ -182,12 +182,7 @@ def test_every_relative_link_resolves(page: Path):
 def test_docs_pages_are_linked_from_the_readme():
     text = README.read_text(encoding="utf-8")
     linked = {m.group(1).partition("#")[0] for m in LINK.finditer(text)}
-    # the stack page (stack.md) comes from the stack work and is linked when that is merged
-    unlinked = [
-        p.name
-        for p in sorted(DOCS.glob("*.md"))
-        if f"docs/{p.name}" not in linked and p.name != "stack.md"
-    ]
+    unlinked = [p.name for p in sorted(DOCS.glob("*.md")) if f"docs/{p.name}" not in linked]
     assert not unlinked, f"docs pages the README does not link: {unlinked}"
 
 
