@@ -4,6 +4,8 @@ operator requests, the state file."""
 from __future__ import annotations
 
 import json
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ from planner import patterns as P
 from planner.show import Show, Step
 from swarmstage.bus import keys, loopback_endpoint, open_session
 from swarmstage.config import load_bus
-from swarmstage.messages import PosesMsg, ShowRequest
+from swarmstage.messages import PosesMsg, ShowReply, ShowRequest
 from swarmstage.node import Node
 from swarmstage.nodes.planner_node import PlannerNode
 
@@ -100,3 +102,41 @@ def test_show_requests(node, epuck):
     assert not reply.ok and "cannot load" in reply.message
     reply = p.on_show_request(ShowRequest("status"))
     assert reply.ok and reply.show == "unit" and reply.steps == 2
+
+
+def test_step_timeout_and_show_state_on_the_bus(node, epuck):
+    """The show runner's timeout (factor x bound + pad) moves the show on; every change goes
+    out on show/state with its reason."""
+    got: list[ShowReply] = []
+    sub = node.session.declare_subscriber(
+        node.keys.show_state, lambda s: got.append(ShowReply.decode(s.payload.to_bytes()))
+    )
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False, step_timeout=(0.0, 0.5))
+    assert node.wait_matched(node.keys.show_state, 5.0)
+    p.on_poses(_poses([True] * 4))
+    p.step(0, 0.1)  # starts the show: step a
+    p.step(1, 0.4)
+    p.step(2, 0.7)  # 0.6 s into step a, never converged (nobody moved): timed out
+    assert p.runner.step == 1 and p.runner.timed_out == [0]
+    p.on_show_request(ShowRequest("stop"))
+    deadline = time.monotonic() + 5.0
+    while len(got) < 3 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    sub.undeclare()
+    assert [(r.message, r.state, r.step, r.step_name) for r in got] == [
+        ("start", "moving", 0, "a"),
+        ("timeout", "moving", 1, "b"),
+        ("stop", "stopped", 1, "b"),
+    ]
+
+
+def test_wall_clock_ticks_stop_every_robot_on_stale_poses(node, epuck):
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False, pose_timeout=0.2)
+    # poses stamped 0.3 s ahead: fresh for the first ticks, stale 0.5 s in (never renewed)
+    p.on_poses(_poses([True] * 4, stamp=time.monotonic() + 0.3))
+    stop = threading.Event()
+    timer = threading.Timer(1.0, stop.set)
+    timer.start()
+    ticks = p.run_wall_clock(stop)
+    assert 1 <= p.stale_ticks < ticks
+    assert not p.valid.any()
