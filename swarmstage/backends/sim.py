@@ -69,18 +69,13 @@ def run_sim(
     a hard time limit. ``nodes``: where the tracker, planner and radio run: "threads" of this
     process, "processes" (``swarmstage node``), or "elsewhere" (started by hand: the radio pty
     is printed). ``on_tick(ctx, tick, t)`` is called before each tick."""
-    from simrobots.camera import SimCamera
     from swarmstage.nodes.sim_node import SimNode
 
     if nodes not in WHERE:
         raise ValueError(f"nodes must be one of {WHERE}, got {nodes!r}")
     robot, show = stack.robot, stack.show
     world, rng = make_world(robot, show, len(stack.fleet.robots), options)
-    # a bank of noise frames (~84 MB at 1280x1024), fewer of them for larger sensors
-    bank = max(2, int(16 / show.scale**2))
-    camera = SimCamera.from_config(
-        stack.arena.camera, stack.fleet, seed=options.seed + 2, noise_bank=bank
-    )
+    camera = sim_camera(stack, options)
     run = Run(stack, log_dir=log_dir)
     wall0 = time.monotonic()
     session = run.open()
@@ -168,6 +163,18 @@ def run_sim(
         extra=extra,
         referee=Referee(ref.contacts, ref.wheel_limit_breaches, float(ref.min_separation)),
         events=sim.events_applied,
+    )
+
+
+def sim_camera(stack: Stack, options: SimOptions) -> Any:
+    """The simulated overhead camera of a run (the one place its model is chosen): the stack's
+    (scaled) calibration, the fleet's LED codes, seeded from the run's seed."""
+    from simrobots.camera import SimCamera
+
+    # a bank of noise frames (~84 MB at 1280x1024), fewer of them for larger sensors
+    bank = max(2, int(16 / stack.show.scale**2))
+    return SimCamera.from_config(
+        stack.arena.camera, stack.fleet, seed=options.seed + 2, noise_bank=bank
     )
 
 
