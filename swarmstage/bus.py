@@ -181,9 +181,9 @@ def open_session(
     except Exception as e:
         if role == "listen" and "already in use" in str(e).lower():
             raise BusError(
-                f"endpoint {where} is already in use (another swarmstage run, or another "
-                "program, listens there): stop it, or choose another endpoint "
-                "(--endpoint tcp/127.0.0.1:PORT, or bus.listen in config/bus.toml)"
+                f"cannot open a zenoh session: endpoint {where} is already in use (another "
+                "swarmstage run, or another program, listens there): stop it, or choose another "
+                "endpoint (--endpoint tcp/127.0.0.1:PORT, or bus.listen in config/bus.toml)"
             ) from None
         raise BusError(f"cannot open a zenoh session ({role} {where}): {e}") from e
     try:

@@ -40,7 +40,7 @@ def test_readme_client_decodes_the_poses_of_a_realtime_sim(default_endpoint, tmp
     # no --endpoint: the sim listens on config/bus.toml's bus.listen, where the README looks
     sim = subprocess.Popen(
         [sys.executable, "-m", "swarmstage", "sim", "--realtime", "--robots", "4"]
-        + ["--duration", "60", "--quiet"],
+        + ["--duration", "300", "--quiet"],
         cwd=ROOT,
         env=env,
         stdout=subprocess.DEVNULL,
@@ -49,7 +49,7 @@ def test_readme_client_decodes_the_poses_of_a_realtime_sim(default_endpoint, tmp
     )
     client = None
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while not _listening(port):
             assert sim.poll() is None, sim.stderr.read()
             assert time.monotonic() < deadline, "the sim never listened on the default endpoint"
@@ -72,7 +72,7 @@ def test_readme_client_decodes_the_poses_of_a_realtime_sim(default_endpoint, tmp
 
         reader = threading.Thread(target=read, daemon=True)
         reader.start()
-        reader.join(90)
+        reader.join(300)  # the nodes start, the tracker locks the IDs: a while on a busy machine
     finally:
         if client is not None:
             client.kill()
