@@ -221,7 +221,10 @@ def _flagged(frames: list) -> tuple[list, set]:
 
 
 def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_path, capsys):
-    cfg = load_lab(write_lab(tmp_path, recording, robots.port))
+    # pose_timeout 1.5 s: on a shared 2-core machine the tracker thread can fall a second
+    # behind while the planner thread generates a loaded show's goals; with the default 0.5 s
+    # the "busy tick" below would then hold every robot for stale poses instead of moving them
+    cfg = load_lab(write_lab(tmp_path, recording, robots.port, extra="pose_timeout = 1.5"))
     lab = LabRun(cfg)
     lab.start()
     try:
@@ -319,7 +322,8 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
     # the same figures as a simulation, measured on the tracked poses: the recorded robots
     # stand still on their ring (0.55 m radius, 10 robots: 0.340 m apart), so nothing converges
     s = lab.result().summary()
-    assert s["loop"] == "lab" and s["robots"] == 10 and s["operator_stops"] == 2
+    # two stops by the operator, one by the shutdown
+    assert s["loop"] == "lab" and s["robots"] == 10 and s["operator_stops"] == 3
     assert s["contacts"] == 0 and s["wheel_limit_breaches"] == 0 and not s["completed"]
     chord = 2 * 0.55 * np.sin(np.pi / 10)
     assert abs(s["min_separation"] - (chord - 2 * 0.045)) < 0.005, s["min_separation"]
