@@ -188,6 +188,15 @@ class Meter:
             self._current.stuck = True
             self._finish(self._current)
 
+    def stuck_after(self, step: int) -> bool:
+        """The show runner timed out ``step``, whose transition the meter has closed already
+        (the news came late): stuck, if it never converged. False when there is none."""
+        for tr in reversed(self.transitions):
+            if tr.step == step:
+                tr.stuck = tr.stuck or tr.time is None
+                return True
+        return False
+
     def close(self) -> None:
         """End the current transition (the step changed, or the run ends)."""
         if self._current is not None:

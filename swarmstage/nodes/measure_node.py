@@ -135,7 +135,11 @@ class MeasureNode:
             self.names[msg.step] = msg.step_name
         if msg.message == "timeout":
             # the step before the new one (or the last one, when the show ended) timed out
-            self._timeouts.append(msg.steps - 1 if msg.step == NO_STEP else msg.step - 1)
+            step = msg.steps - 1 if msg.step == NO_STEP else msg.step - 1
+            # marked when its transition ends, or now if it has ended already (keys may
+            # arrive out of order: the next step's goals before this)
+            if step == self.meter.step or not self.meter.stuck_after(step):
+                self._timeouts.append(step)
         if msg.state == "finished":
             self.finished = True
 

@@ -80,11 +80,15 @@ def test_stuck_only_before_convergence_and_recoveries(epuck):
     m.stuck()  # never converged: stuck
     m.tick(1.0, far, far, 1, "b", np.zeros(2), np.zeros(2))  # on its goals: converged
     m.stuck()  # converged already: not stuck
+    assert m.stuck_after(0) and not m.stuck_after(7)  # told late: a is stuck already
+    m.tick(1.1, far, far, 2, "c", np.zeros(2), np.zeros(2))  # b closes, converged
+    assert m.stuck_after(1) and not m.transitions[-1].stuck  # converged: never stuck
     rec = m.event("perturb", 0.5, [1])  # resolved from the history: converged at t = 1
     m.close()
     assert [(t.name, t.stuck, t.time) for t in m.transitions] == [
         ("a", True, None),
         ("b", False, 0.0),
+        ("c", False, 0.0),
     ]
     assert rec.recovered_after == pytest.approx(0.5)
     late = m.event("fail", 2.0, [2])

@@ -61,7 +61,7 @@ def _deliver(pub, sub, core, msgs, until) -> None:
 
 def test_truth_ticks_in_order_lagging_ticks_and_timeouts(epuck, bus):
     pub, sub, k = bus
-    core = MeasureNode(sub, epuck, IDS, steps=("a", "b"), truth=True, lag=3, patience=0.3)
+    core = MeasureNode(sub, epuck, IDS, steps=("a", "b"), truth=True, lag=3, patience=1.0)
     for key in (k.truth, k.goals, k.cmd, k.show_state):
         assert pub.wait_matched(key, 5.0)
     # tick 0: commands and goals before the truth; tick 1 complete; ticks 2..5 without goals
@@ -71,15 +71,16 @@ def test_truth_ticks_in_order_lagging_ticks_and_timeouts(epuck, bus):
     msgs += [(k.truth, poses(j, 0.04)) for j in (2, 3, 4)]
     _deliver(pub, sub, core, msgs, lambda: core.done_below == 2)
     assert core.measured == 2 and core.step == 0
-    time.sleep(0.4)  # tick 2 is overdue by wall time, not yet by truth (needs tick 5)
+    time.sleep(1.1)  # tick 2 is overdue by wall time, not yet by truth (needs tick 5)
     core.measure_due()
     assert core.done_below == 2
     _deliver(pub, sub, core, [(k.truth, poses(5, 0.04))], lambda: core.done_below == 3)
     core.measure_due()
     assert core.done_below == 3  # ticks 3 and 4 wait for their goals (truth 6 and 7)
     # the show runner timed step 0 out and moved on to step 1 ("b"), which converges
-    msgs = [(k.show_state, ShowReply(True, "moving", "t", 1, 2, "b", "timeout"))]
-    msgs += [(k.goals, goals(j, 1)) for j in (3, 4, 5)] + [(k.cmd, cmd(j)) for j in (3, 4, 5)]
+    timeout = ShowReply(True, "moving", "t", 1, 2, "b", "timeout")
+    _deliver(pub, sub, core, [(k.show_state, timeout)], lambda: core._timeouts == [0])
+    msgs = [(k.goals, goals(j, 1)) for j in (3, 4, 5)] + [(k.cmd, cmd(j)) for j in (3, 4, 5)]
     _deliver(pub, sub, core, msgs, lambda: core.done_below == 6)
     msgs = [(k.truth, poses(6, 0.1)), (k.goals, goals(6, 1)), (k.cmd, cmd(6))]
     msgs += [(k.show_state, ShowReply(True, "finished", "t", -1, 2, "", "finished"))]
@@ -105,13 +106,20 @@ def test_tracked_poses_each_goals_message_is_a_tick(epuck, bus):
     core = MeasureNode(sub, epuck, IDS, steps=("a",), truth=False)
     for key in (k.poses, k.goals, k.cmd):
         assert pub.wait_matched(key, 5.0)
-    msgs = [(k.poses, poses(0, 0.0)), (k.cmd, cmd(0)), (k.goals, goals(0, 0))]
-    _deliver(pub, sub, core, msgs, lambda: core.measured == 1)
-    # robot 1 lost by the tracker: no position for it, the step cannot converge
-    msgs = [(k.poses, poses(3, 0.1, valid=(False, True))), (k.cmd, cmd(1)), (k.goals, goals(1, 0))]
-    _deliver(pub, sub, core, msgs, lambda: core.measured == 2)
-    msgs = [(k.poses, poses(6, 0.1)), (k.goals, goals(2, 0))]  # its commands never came
-    _deliver(pub, sub, core, msgs, lambda: core.measured == 3)
+
+    # each input delivered before the next is sent (zenoh keeps the order of a key, not across
+    # keys; on the lab PC poses stream in continuously)
+    def tick(k_poses, k_tick, x, *, valid=(True, True), commands=True):
+        _deliver(pub, sub, core, [(k.poses, poses(k_poses, x, valid=valid))],
+                 lambda: core._latest is not None and core._latest.frame == k_poses)  # fmt: skip
+        if commands:
+            _deliver(pub, sub, core, [(k.cmd, cmd(k_tick))], lambda: k_tick in core._cmds)
+        done = core.measured + 1
+        _deliver(pub, sub, core, [(k.goals, goals(k_tick, 0))], lambda: core.measured == done)
+
+    tick(0, 0, 0.0)
+    tick(3, 1, 0.1, valid=(False, True))  # robot 1 lost by the tracker: no position for it
+    tick(6, 2, 0.1, commands=False)  # its commands never came
     core.finish()
     tr = core.trace.arrays()
     assert tr["alive"].tolist() == [[True, True], [False, True], [True, True]]
@@ -121,3 +129,19 @@ def test_tracked_poses_each_goals_message_is_a_tick(epuck, bus):
     result = core.result(wall_time=1.0, extra={})
     assert result.sim_time == pytest.approx(0.3)  # three ticks of 0.1 s
     assert result.min_separation == pytest.approx(0.4 - 2 * epuck.radius)
+
+
+def test_a_timeout_heard_after_the_next_step_began(epuck, bus):
+    """The show state comes on a key of its own: a timeout may arrive after the next step's
+    first goals; the step that timed out is marked stuck all the same."""
+    _, sub, _ = bus
+    core = MeasureNode(sub, epuck, IDS, steps=("a", "b"), truth=True)
+    for tick, step in ((0, 0), (1, 0), (2, 1)):  # handlers called directly: a fixed order
+        core.on_truth(poses(tick, 0.0))
+        core.on_commands(cmd(tick))
+        core.on_goals(goals(tick, step))
+    assert core.meter.step == 1 and core.done_below == 3
+    core.on_state(ShowReply(True, "moving", "t", 1, 2, "b", "timeout"))
+    core.finish()
+    a, b = core.meter.transitions
+    assert a.stuck and a.time is None and not b.stuck
