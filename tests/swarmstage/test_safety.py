@@ -49,6 +49,15 @@ def _wheels(bank, want, timeout=5.0) -> np.ndarray:
     raise AssertionError(f"wheels never as wanted: {bank.wheel_steps(ADDRESSES.tolist())}")
 
 
+def _until(predicate, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
+    return True
+
+
 def _drive(n: int = 8, speed: int = 300) -> TickCommands:
     s = np.full(n, speed)
     return TickCommands(ADDRESSES, s, s, np.zeros((n, 3, 3, 3), np.uint8), np.zeros(n, bool))
@@ -85,13 +94,13 @@ def test_the_tap_halts_on_stop_and_releases_on_next(robots):
         with pytest.raises(TimeoutError):
             request(s2, k.show, ShowRequest("stop"), ShowReply, timeout=1.0)
         _wheels(bank, lambda w: np.all(w == 0))
-        assert tap.stops == 1 and gate.closed
+        assert _until(lambda: tap.stops == 1) and gate.closed  # counted on zenoh's thread
         with pytest.raises(TimeoutError):
             request(s2, k.show, ShowRequest("status"), ShowReply, timeout=0.5)
         assert gate.closed  # a status request changes nothing
         with pytest.raises(TimeoutError):
             request(s2, k.show, ShowRequest("next"), ShowReply, timeout=1.0)
-        assert not gate.closed and tap.releases == 1
+        assert _until(lambda: tap.releases == 1) and not gate.closed
         tap.close()
 
 

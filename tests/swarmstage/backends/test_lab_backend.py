@@ -169,13 +169,21 @@ def robots():
     r.close()
 
 
-def write_lab(tmp_path: Path, rec: Path, port: str, *, extra: str = "", loop: bool = True) -> Path:
+# On a 2-core machine shared with other test runs the recording's PNG decoding and the tracker
+# can fall up to a second behind: the camera passes frames up to 0.5 s late (a dropped frame is
+# an erasure for the LED code, and too many keep the IDs from locking) and the planner holds the
+# robots only after 1.5 s without fresh poses. Neither changes what the tests measure.
+LAB = "pose_timeout = 1.5"
+CAMERA = "max_lag = 0.5"
+
+
+def write_lab(tmp_path: Path, rec: Path, port: str, *, loop: bool = True) -> Path:
     bus = tmp_path / "bus.toml"
     bus.write_text(f'[bus]\nlisten = "tcp/127.0.0.1:{free_port()}"\n')
     lab = tmp_path / "lab.toml"
     lab.write_text(
-        f'[lab]\nbus = "bus.toml"\nshow = "paper"\nseed = 1\n{extra}\n'
-        f'[camera]\nsource = "{rec}"\nloop = {str(loop).lower()}\n'
+        f'[lab]\nbus = "bus.toml"\nshow = "paper"\nseed = 1\n{LAB}\n'
+        f'[camera]\nsource = "{rec}"\nloop = {str(loop).lower()}\n{CAMERA}\n'
         f'[radio]\nport = "{port}"\n'
     )
     return lab
@@ -221,10 +229,10 @@ def _flagged(frames: list) -> tuple[list, set]:
 
 
 def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_path, capsys):
-    # pose_timeout 1.5 s: on a shared 2-core machine the tracker thread can fall a second
-    # behind while the planner thread generates a loaded show's goals; with the default 0.5 s
-    # the "busy tick" below would then hold every robot for stale poses instead of moving them
-    cfg = load_lab(write_lab(tmp_path, recording, robots.port, extra="pose_timeout = 1.5"))
+    # (pose_timeout 1.5 s, see write_lab: while the planner thread generates a loaded show's
+    # goals the tracker thread can fall a second behind; with 0.5 s the "busy tick" below would
+    # hold every robot for stale poses instead of moving them)
+    cfg = load_lab(write_lab(tmp_path, recording, robots.port))
     lab = LabRun(cfg)
     lab.start()
     try:
