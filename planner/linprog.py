@@ -1,73 +1,214 @@
-"""Batched 2-D and 3-D linear programs of RVO2 (van den Berg et al.), vectorised across robots.
+"""RVO2's 2-D and 3-D linear programs (van den Berg et al.), compiled with numba.
 
-Each of n robots has up to m half-plane constraints ("lines"), stored in RVO2's convention:
-a line is a point (n, m, 2) and a unit direction (n, m, 2); the feasible side is to the LEFT of
-the direction, i.e. velocity x satisfies det(direction, point - x) <= 0. ``valid`` (n, m) bool
-marks which slots hold a real line (robots have different neighbour counts); invalid slots are
-skipped exactly as if the line were absent. Lines are processed in slot order, as RVO2 processes
-its ``orcaLines_`` vector, so results agree with RVO2 up to floating point (RVO2 computes in
-float32, this module in float64).
+A line is a point and a unit direction in RVO2's convention: the feasible side is to the LEFT of
+the direction, i.e. velocity x satisfies det(direction, point - x) <= 0. The compiled programs
+(``lp1``, ``lp2``, ``lp3``) work on one robot's lines held in a (cap, 4) float64 buffer, rows
+[point_x, point_y, direction_x, direction_y], the first ``count`` rows in use; they are RVO2's
+linearProgram1/2/3 line for line (RVO2 computes in float32, these in float64), and the ORCA and
+NH-ORCA kernels (planner.orca_kernel) call them per robot.
 
-Python loops run over the line index only (<= m, and over the lines of the 1-D program as
-array columns); every robot's line i is handled at once with masks.
+``solve_lp2`` / ``solve_lp3`` are the batched entry points for arrays of lines: (n, m, 2) points
+and directions with a (n, m) ``valid`` mask (invalid slots are skipped exactly as if the line
+were absent), one compiled loop over the robots.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 RVO_EPSILON = 1e-5  # RVO2's parallel-line threshold on det(d_i, d_j)
 
 
+@njit(cache=True, inline="always")
 def _det(ax, ay, bx, by):
     return ax * by - ay * bx
 
 
-def _lp1(
-    point: np.ndarray,
-    direction: np.ndarray,
-    valid_prev: np.ndarray,
-    opt: np.ndarray,
-    radius: np.ndarray,
-    direction_opt: bool,
-) -> tuple[np.ndarray, np.ndarray]:
-    """RVO2 linearProgram1 for k robots at once on their last line.
-
-    point, direction: (k, i+1, 2): lines 0..i, line i is the one optimised on.
-    valid_prev: (k, i) validity of lines 0..i-1. opt: (k, 2). radius: (k,).
-    Returns (ok (k,) bool, result (k, 2)); result is meaningless where not ok.
-    The sequential early exits of RVO2 are order independent (tLeft only grows, tRight only
-    shrinks), so the loop over lines 0..i-1 becomes column operations.
-    """
-    px, py = point[:, -1, 0], point[:, -1, 1]
-    dx, dy = direction[:, -1, 0], direction[:, -1, 1]
+@njit(cache=True)
+def lp1(lines, line_no, radius, opt_x, opt_y, direction_opt):
+    """RVO2 linearProgram1: optimise on line ``line_no`` subject to lines 0..line_no-1 and the
+    disc of ``radius``. Returns (ok, x, y); (x, y) is meaningless where not ok."""
+    px = lines[line_no, 0]
+    py = lines[line_no, 1]
+    dx = lines[line_no, 2]
+    dy = lines[line_no, 3]
     dot = px * dx + py * dy
     disc = dot * dot + radius * radius - (px * px + py * py)
-    ok = disc >= 0.0
-    sq = np.sqrt(np.maximum(disc, 0.0))
+    if disc < 0.0:
+        return False, 0.0, 0.0
+    sq = math.sqrt(disc)
     t_left = -dot - sq
     t_right = -dot + sq
-    if point.shape[1] > 1:
-        qx, qy = point[:, :-1, 0], point[:, :-1, 1]
-        ex, ey = direction[:, :-1, 0], direction[:, :-1, 1]
-        denom = _det(dx[:, None], dy[:, None], ex, ey)
-        numer = _det(ex, ey, px[:, None] - qx, py[:, None] - qy)
-        parallel = np.abs(denom) <= RVO_EPSILON
-        ok &= ~np.any(valid_prev & parallel & (numer < 0.0), axis=1)
-        safe = np.where(parallel, 1.0, denom)
-        t = numer / safe
-        right = valid_prev & ~parallel & (denom >= 0.0)
-        left = valid_prev & ~parallel & (denom < 0.0)
-        t_right = np.minimum(t_right, np.min(np.where(right, t, np.inf), axis=1))
-        t_left = np.maximum(t_left, np.max(np.where(left, t, -np.inf), axis=1))
-    ok &= t_left <= t_right
+    for i in range(line_no):
+        qx = lines[i, 0]
+        qy = lines[i, 1]
+        ex = lines[i, 2]
+        ey = lines[i, 3]
+        denom = _det(dx, dy, ex, ey)
+        numer = _det(ex, ey, px - qx, py - qy)
+        if abs(denom) <= RVO_EPSILON:
+            if numer < 0.0:
+                return False, 0.0, 0.0
+            continue
+        t = numer / denom
+        if denom >= 0.0:
+            t_right = min(t_right, t)
+        else:
+            t_left = max(t_left, t)
+        if t_left > t_right:
+            return False, 0.0, 0.0
     if direction_opt:
-        t = np.where(opt[:, 0] * dx + opt[:, 1] * dy > 0.0, t_right, t_left)
+        t = t_right if opt_x * dx + opt_y * dy > 0.0 else t_left
     else:
-        t = dx * (opt[:, 0] - px) + dy * (opt[:, 1] - py)
-        t = np.where(t < t_left, t_left, np.where(t > t_right, t_right, t))
-    res = np.stack([px + t * dx, py + t * dy], axis=1)
-    return ok, res
+        t = dx * (opt_x - px) + dy * (opt_y - py)
+        if t < t_left:
+            t = t_left
+        elif t > t_right:
+            t = t_right
+    return True, px + t * dx, py + t * dy
+
+
+@njit(cache=True)
+def lp2(lines, count, radius, opt_x, opt_y, direction_opt, result):
+    """RVO2 linearProgram2 over lines[:count]: the point of the disc and the half-planes
+    closest to opt (or furthest along the unit vector opt with ``direction_opt``), written to
+    ``result`` (2,). Returns count where feasible, else the line it failed on (``result`` then
+    holds the optimum of the lines before it)."""
+    if direction_opt:
+        result[0] = opt_x * radius
+        result[1] = opt_y * radius
+    elif opt_x * opt_x + opt_y * opt_y > radius * radius:
+        norm = math.sqrt(opt_x * opt_x + opt_y * opt_y)
+        result[0] = opt_x / norm * radius
+        result[1] = opt_y / norm * radius
+    else:
+        result[0] = opt_x
+        result[1] = opt_y
+    for i in range(count):
+        if _det(lines[i, 2], lines[i, 3], lines[i, 0] - result[0], lines[i, 1] - result[1]) > 0.0:
+            ok, x, y = lp1(lines, i, radius, opt_x, opt_y, direction_opt)
+            if not ok:
+                return i
+            result[0] = x
+            result[1] = y
+    return count
+
+
+@njit(cache=True)
+def lp3(lines, count, num_hard, begin, radius, result, proj):
+    """RVO2 linearProgram3: from line ``begin`` (where lp2 failed) on, the velocity that
+    minimises the largest violation of the soft lines (rows >= num_hard) keeping the hard ones
+    (rows < num_hard: obstacles, the kinematic polygon) satisfied. ``proj`` is a scratch buffer
+    of at least ``count`` rows. Updates ``result`` (2,) in place."""
+    distance = 0.0
+    tmp = np.empty(2)
+    for i in range(begin, count):
+        pix = lines[i, 0]
+        piy = lines[i, 1]
+        dix = lines[i, 2]
+        diy = lines[i, 3]
+        if _det(dix, diy, pix - result[0], piy - result[1]) > distance:
+            for j in range(num_hard):
+                proj[j, 0] = lines[j, 0]
+                proj[j, 1] = lines[j, 1]
+                proj[j, 2] = lines[j, 2]
+                proj[j, 3] = lines[j, 3]
+            k = num_hard
+            for j in range(num_hard, i):
+                pjx = lines[j, 0]
+                pjy = lines[j, 1]
+                djx = lines[j, 2]
+                djy = lines[j, 3]
+                determinant = _det(dix, diy, djx, djy)
+                if abs(determinant) <= RVO_EPSILON:
+                    if dix * djx + diy * djy > 0.0:
+                        continue  # same direction: line j is implied
+                    qx = 0.5 * (pix + pjx)
+                    qy = 0.5 * (piy + pjy)
+                else:
+                    s = _det(djx, djy, pix - pjx, piy - pjy) / determinant
+                    qx = pix + s * dix
+                    qy = piy + s * diy
+                nx = djx - dix
+                ny = djy - diy
+                nlen = math.hypot(nx, ny)
+                if nlen > 0.0:
+                    nx /= nlen
+                    ny /= nlen
+                proj[k, 0] = qx
+                proj[k, 1] = qy
+                proj[k, 2] = nx
+                proj[k, 3] = ny
+                k += 1
+            tmp[0] = result[0]
+            tmp[1] = result[1]
+            if lp2(proj, k, radius, -diy, dix, True, result) < k:
+                # Float round-off only (the current result is feasible by construction):
+                # keep the previous result, as RVO2 does.
+                result[0] = tmp[0]
+                result[1] = tmp[1]
+            distance = _det(dix, diy, pix - result[0], piy - result[1])
+
+
+# ---------------------------------------------------------------------------------------------
+# Batched entry points on (n, m, 2) line arrays with a validity mask.
+
+
+@njit(cache=True)
+def _gather(point, direction, valid, k, lines, slot):
+    """Copy robot k's valid lines into ``lines``, their slot numbers into ``slot``."""
+    c = 0
+    for j in range(valid.shape[1]):
+        if valid[k, j]:
+            lines[c, 0] = point[k, j, 0]
+            lines[c, 1] = point[k, j, 1]
+            lines[c, 2] = direction[k, j, 0]
+            lines[c, 3] = direction[k, j, 1]
+            slot[c] = j
+            c += 1
+    return c
+
+
+@njit(cache=True)
+def _lp2_batch(point, direction, valid, pref, radius, direction_opt, result, fail):
+    n, m = valid.shape
+    lines = np.empty((m, 4))
+    slot = np.empty(m, np.int64)
+    res = np.empty(2)
+    for k in range(n):
+        c = _gather(point, direction, valid, k, lines, slot)
+        f = lp2(lines, c, radius[k], pref[k, 0], pref[k, 1], direction_opt, res)
+        result[k, 0] = res[0]
+        result[k, 1] = res[1]
+        fail[k] = m if f == c else slot[f]
+
+
+@njit(cache=True)
+def _lp3_batch(point, direction, valid, num_hard, fail, result, radius):
+    n, m = valid.shape
+    lines = np.empty((m, 4))
+    proj = np.empty((m, 4))
+    slot = np.empty(m, np.int64)
+    res = np.empty(2)
+    for k in range(n):
+        if fail[k] >= m:
+            continue
+        c = _gather(point, direction, valid, k, lines, slot)
+        hard = 0
+        begin = c
+        for q in range(c):
+            if slot[q] < num_hard[k]:
+                hard += 1
+            if slot[q] == fail[k]:
+                begin = q
+        res[0] = result[k, 0]
+        res[1] = result[k, 1]
+        lp3(lines, c, hard, begin, radius[k], res, proj)
+        result[k, 0] = res[0]
+        result[k, 1] = res[1]
 
 
 def solve_lp2(
@@ -88,36 +229,21 @@ def solve_lp2(
     feasible; otherwise the slot of the line on which it failed, and result is the optimum
     of lines 0..fail_index-1 (what RVO2 hands to linearProgram3).
     """
+    valid = np.ascontiguousarray(valid, dtype=bool)
     n, m = valid.shape
-    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
-    pref = np.asarray(pref, dtype=np.float64)
-    if direction_opt:
-        result = pref * radius[:, None]
-    else:
-        sq = np.einsum("ij,ij->i", pref, pref)
-        outside = sq > radius * radius
-        norm = np.sqrt(np.where(outside, sq, 1.0))
-        result = np.where(outside[:, None], pref / norm[:, None] * radius[:, None], pref)
-    result = np.array(result, dtype=np.float64)
-    fail = np.full(n, m, dtype=np.int64)
-    for i in range(m):
-        p = lines_point[:, i]
-        d = lines_dir[:, i]
-        viol = valid[:, i] & (fail == m)
-        viol &= _det(d[:, 0], d[:, 1], p[:, 0] - result[:, 0], p[:, 1] - result[:, 1]) > 0.0
-        idx = np.flatnonzero(viol)
-        if idx.size == 0:
-            continue
-        ok, res = _lp1(
-            lines_point[idx, : i + 1],
-            lines_dir[idx, : i + 1],
-            valid[idx, :i],
-            pref[idx],
-            radius[idx],
-            direction_opt,
-        )
-        result[idx[ok]] = res[ok]
-        fail[idx[~ok]] = i
+    radius = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,)))
+    result = np.empty((n, 2))
+    fail = np.empty(n, dtype=np.int64)
+    _lp2_batch(
+        np.ascontiguousarray(lines_point, dtype=np.float64).reshape(n, m, 2),
+        np.ascontiguousarray(lines_dir, dtype=np.float64).reshape(n, m, 2),
+        valid,
+        np.ascontiguousarray(pref, dtype=np.float64).reshape(n, 2),
+        radius,
+        bool(direction_opt),
+        result,
+        fail,
+    )
     return result, fail
 
 
@@ -139,63 +265,24 @@ def solve_lp3(
     solve_lp2; radius: (n,) or scalar, m/s.
     Returns (n, 2): result unchanged where fail_index == m.
     """
+    valid = np.ascontiguousarray(valid, dtype=bool)
     n, m = valid.shape
-    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
+    radius = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,)))
     num_hard = np.asarray(num_hard)
     if num_hard.dtype == bool:  # a hard mask (n, m): must mark a prefix of the slots
         hard_mask = np.broadcast_to(num_hard, (n, m))
         num_hard = hard_mask.sum(axis=1)
         if not np.array_equal(hard_mask, np.arange(m)[None, :] < num_hard[:, None]):
             raise ValueError("hard lines must occupy the first slots (RVO2's obstacle lines)")
-    num_hard = np.broadcast_to(num_hard.astype(np.int64), (n,))
-    result = np.array(result, dtype=np.float64)
-    todo = np.flatnonzero(fail_index < m)
-    if todo.size == 0:
-        return result
-    # Work on the failing robots only.
-    P = lines_point[todo]
-    D = lines_dir[todo]
-    V = valid[todo]
-    H = np.arange(m)[None, :] < num_hard[todo, None]
-    F = fail_index[todo]
-    R = radius[todo]
-    res = result[todo]
-    distance = np.zeros(todo.size)
-    slots = np.arange(m)
-    for i in range(int(F.min()), m):
-        p = P[:, i]
-        d = D[:, i]
-        act = (F <= i) & V[:, i]
-        act &= _det(d[:, 0], d[:, 1], p[:, 0] - res[:, 0], p[:, 1] - res[:, 1]) > distance
-        idx = np.flatnonzero(act)
-        if idx.size == 0:
-            continue
-        pi = p[idx][:, None, :]  # (k, 1, 2)
-        di = d[idx][:, None, :]
-        pj = P[idx]  # (k, m, 2)
-        dj = D[idx]
-        hard = H[idx]
-        determinant = _det(di[..., 0], di[..., 1], dj[..., 0], dj[..., 1])  # (k, m)
-        parallel = np.abs(determinant) <= RVO_EPSILON
-        same = parallel & (np.einsum("kmc,kmc->km", np.broadcast_to(di, dj.shape), dj) > 0.0)
-        s = _det(dj[..., 0], dj[..., 1], pi[..., 0] - pj[..., 0], pi[..., 1] - pj[..., 1])
-        s = s / np.where(parallel, 1.0, determinant)
-        point_gen = pi + s[..., None] * di
-        point_par = 0.5 * (pi + pj)
-        new_point = np.where(parallel[..., None], point_par, point_gen)
-        nd = dj - di
-        nlen = np.hypot(nd[..., 0], nd[..., 1])
-        new_dir = nd / np.where(nlen > 0.0, nlen, 1.0)[..., None]
-        proj_point = np.where(hard[..., None], pj, new_point)
-        proj_dir = np.where(hard[..., None], dj, new_dir)
-        proj_valid = V[idx] & (hard | ((slots[None, :] < i) & ~same))
-        opt = np.stack([-d[idx, 1], d[idx, 0]], axis=1)
-        res2, fail2 = solve_lp2(proj_point, proj_dir, proj_valid, opt, R[idx], direction_opt=True)
-        good = fail2 == m
-        # A failure here is float round-off (the current result is feasible by construction):
-        # keep the previous result, as RVO2 does.
-        res[idx[good]] = res2[good]
-        ri = res[idx]
-        distance[idx] = _det(d[idx, 0], d[idx, 1], p[idx, 0] - ri[:, 0], p[idx, 1] - ri[:, 1])
-    result[todo] = res
-    return result
+    num_hard = np.ascontiguousarray(np.broadcast_to(num_hard.astype(np.int64), (n,)))
+    out = np.array(result, dtype=np.float64).reshape(n, 2)
+    _lp3_batch(
+        np.ascontiguousarray(lines_point, dtype=np.float64).reshape(n, m, 2),
+        np.ascontiguousarray(lines_dir, dtype=np.float64).reshape(n, m, 2),
+        valid,
+        num_hard,
+        np.ascontiguousarray(fail_index, dtype=np.int64).reshape(n),
+        out,
+        radius,
+    )
+    return out

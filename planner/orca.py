@@ -1,20 +1,38 @@
 """Holonomic ORCA (van den Berg, Guy, Lin, Manocha), equivalent to RVO2's
-Agent::computeNewVelocity for agents (no polygon obstacles), vectorised across robots.
+Agent::computeNewVelocity, with RVO2's polygon obstacles and with moving obstacles that do not
+react; one compiled loop over the robots (planner.orca_kernel, numba, cached on disk).
 
 Layouts: positions, velocities, preferred (n, 2) in m and m/s; radii (n,) m. Neighbours of a
 robot are the ``max_neighbors`` nearest other robots strictly closer than ``neighbor_dist``
 (RVO2's rangeSq = neighborDist^2 test), in ascending distance, as RVO2's insertion sort leaves
-them. Their half-planes are therefore in the same order as RVO2's orcaLines_.
+them (equal distances: lower index first). Their half-planes are therefore in the same order as
+RVO2's orcaLines_. Obstacle half-planes come first (RVO2's obstacle lines: hard, never relaxed by
+the 3-D program), then those of the moving obstacles, then those of the robots.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from planner.linprog import solve_lp2, solve_lp3
+from planner import orca_kernel as K
+from planner.obstacles import (
+    MovingObstacles,
+    ObstacleSet,
+    as_moving,
+    as_obstacle_set,
+)
+
+__all__ = [
+    "MovingObstacles",
+    "Neighbours",
+    "ObstacleSet",
+    "find_neighbours",
+    "orca_lines",
+    "orca_velocities",
+]
 
 
 @dataclass(frozen=True)
@@ -26,40 +44,45 @@ class Neighbours:
     valid: np.ndarray
     dist: np.ndarray
 
+    @property
+    def count(self) -> np.ndarray:
+        """(n,) int64: neighbours per robot (they fill the first slots)."""
+        return self.valid.sum(axis=1).astype(np.int64)
+
+
+def _f64(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), shape))
+
+
+def _check_finite(**arrays: np.ndarray) -> None:
+    for name, a in arrays.items():
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be finite")
+
 
 def find_neighbours(
-    positions: np.ndarray, neighbor_dist: float, max_neighbors: int, tree: cKDTree | None = None
+    positions: np.ndarray, neighbor_dist: float, max_neighbors: int, tree: object = None
 ) -> Neighbours:
-    """The max_neighbors nearest other robots within neighbor_dist, ascending distance."""
-    n = positions.shape[0]
-    m = int(max_neighbors)
-    if n <= 1 or m <= 0:
-        return Neighbours(
-            np.full((n, max(m, 0)), n, dtype=np.int64),
-            np.zeros((n, max(m, 0)), dtype=bool),
-            np.full((n, max(m, 0)), np.inf),
-        )
-    tree = cKDTree(positions) if tree is None else tree
-    k = min(m + 1, n)
-    dist, idx = tree.query(positions, k=k, distance_upper_bound=float(neighbor_dist))
-    dist = np.asarray(dist).reshape(n, k)
-    idx = np.asarray(idx, dtype=np.int64).reshape(n, k)
-    # Drop the robot itself (normally slot 0; not necessarily if two robots coincide).
-    is_self = idx == np.arange(n)[:, None]
-    keep = ~is_self & (idx < n) & (dist < neighbor_dist)
-    # Stable compaction of the kept entries to the front, preserving ascending distance.
-    order = np.argsort(~keep, axis=1, kind="stable")
-    idx = np.take_along_axis(idx, order, axis=1)[:, :m]
-    dist = np.take_along_axis(dist, order, axis=1)[:, :m]
-    keep = np.take_along_axis(keep, order, axis=1)[:, :m]
-    if idx.shape[1] < m:
-        pad = m - idx.shape[1]
-        idx = np.pad(idx, ((0, 0), (0, pad)), constant_values=n)
-        dist = np.pad(dist, ((0, 0), (0, pad)), constant_values=np.inf)
-        keep = np.pad(keep, ((0, 0), (0, pad)), constant_values=False)
-    idx = np.where(keep, idx, n)
-    dist = np.where(keep, dist, np.inf)
-    return Neighbours(idx, keep, dist)
+    """The max_neighbors nearest other robots within neighbor_dist, ascending distance.
+
+    positions (n, 2) m, finite. (``tree`` is accepted for compatibility and ignored: the search
+    is a compiled uniform grid.)"""
+    pos = _f64(positions, np.shape(positions))
+    n = pos.shape[0]
+    m = max(int(max_neighbors), 0)
+    _check_finite(positions=pos)
+    idx = np.empty((n, m), np.int64)
+    d2 = np.empty((n, m))
+    cnt = np.empty(n, np.int64)
+    K.neighbour_table(pos.reshape(n, 2), float(neighbor_dist), m, idx, d2, cnt)
+    valid = np.arange(m)[None, :] < cnt[:, None]
+    return Neighbours(idx, valid, np.sqrt(d2))
+
+
+def _table(nb: Neighbours) -> tuple[np.ndarray, np.ndarray]:
+    """(index with empty slots clamped to 0, count) for the kernels."""
+    count = np.ascontiguousarray(nb.count)
+    return np.ascontiguousarray(np.where(nb.valid, nb.index, 0)), count
 
 
 def orca_lines(
@@ -74,7 +97,7 @@ def orca_lines(
     static: np.ndarray | None = None,
     neighbours: Neighbours | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The ORCA half-planes of every robot against its neighbours.
+    """The ORCA half-planes of every robot against its neighbouring robots.
 
     Returns (point (n, m, 2), direction (n, m, 2), valid (n, m)) with m = max_neighbors, in
     RVO2's line convention (feasible side to the left of the direction). Against a neighbour in
@@ -82,88 +105,85 @@ def orca_lines(
     the neighbour's velocity is taken as zero (a failed robot does not move).
     ``tau``: time horizon, s; ``dt``: control period, s (the collision branch, as in RVO2).
     """
-    pos = np.asarray(positions, dtype=np.float64)
-    vel = np.asarray(velocities, dtype=np.float64)
-    rad = np.broadcast_to(np.asarray(radii, dtype=np.float64), (pos.shape[0],))
+    pos = _f64(positions, np.shape(positions)).reshape(-1, 2)
     n = pos.shape[0]
-    if static is not None:
-        static = np.asarray(static, dtype=bool)
-        vel = np.where(static[:, None], 0.0, vel)
+    rad = _f64(radii, (n,))
+    st = np.zeros(n, bool) if static is None else np.ascontiguousarray(static, dtype=bool)
+    vel = np.ascontiguousarray(np.where(st[:, None], 0.0, _f64(velocities, (n, 2))))
     nb = neighbours or find_neighbours(pos, neighbor_dist, max_neighbors)
-    j = np.where(nb.valid, nb.index, 0)
-    m = j.shape[1]
-    valid = nb.valid
-    if n == 0 or m == 0:
-        return np.zeros((n, m, 2)), np.zeros((n, m, 2)), valid
+    idx, cnt = _table(nb)
+    m = idx.shape[1]
+    point = np.empty((n, m, 2))
+    direction = np.empty((n, m, 2))
+    K.agent_lines_table(pos, vel, rad, st, idx, cnt, float(tau), float(dt), point, direction)
+    return point, direction, nb.valid
 
-    rp = pos[j] - pos[:, None, :]  # relative position (n, m, 2)
-    rv = vel[:, None, :] - vel[j]  # relative velocity
-    rpx, rpy = rp[..., 0], rp[..., 1]
-    dist_sq = rpx * rpx + rpy * rpy
-    comb_r = rad[:, None] + rad[j]
-    comb_r_sq = comb_r * comb_r
-    inv_tau = 1.0 / tau
-    inv_dt = 1.0 / dt
 
-    # No collision: w from the cut-off centre to the relative velocity.
-    wx = rv[..., 0] - inv_tau * rpx
-    wy = rv[..., 1] - inv_tau * rpy
-    w_len_sq = wx * wx + wy * wy
-    dot1 = wx * rpx + wy * rpy
-    cutoff = (dot1 < 0.0) & (dot1 * dot1 > comb_r_sq * w_len_sq)
-    w_len = np.sqrt(w_len_sq)
-    w_safe = np.where(w_len > 0.0, w_len, 1.0)
-    ux_w, uy_w = wx / w_safe, wy / w_safe
-    cut_dx, cut_dy = uy_w, -ux_w
-    cut_s = comb_r * inv_tau - w_len
-    cut_ux, cut_uy = cut_s * ux_w, cut_s * uy_w
+_NO_POLYGON = (np.ones(1), np.zeros((1, 1, 2)))
 
-    leg = np.sqrt(np.maximum(dist_sq - comb_r_sq, 0.0))
-    dsafe = np.where(dist_sq > 0.0, dist_sq, 1.0)
-    left = (rpx * wy - rpy * wx) > 0.0
-    ldx = (rpx * leg - rpy * comb_r) / dsafe
-    ldy = (rpx * comb_r + rpy * leg) / dsafe
-    rdx = -(rpx * leg + rpy * comb_r) / dsafe
-    rdy = -(-rpx * comb_r + rpy * leg) / dsafe
-    leg_dx = np.where(left, ldx, rdx)
-    leg_dy = np.where(left, ldy, rdy)
-    proj = rv[..., 0] * leg_dx + rv[..., 1] * leg_dy
-    leg_ux = proj * leg_dx - rv[..., 0]
-    leg_uy = proj * leg_dy - rv[..., 1]
 
-    # Collision: project on the cut-off circle of time dt.
-    cwx = rv[..., 0] - inv_dt * rpx
-    cwy = rv[..., 1] - inv_dt * rpy
-    cw_len = np.hypot(cwx, cwy)
-    # RVO2 divides by zero when the relative velocity sits on the cut-off centre; pick the
-    # direction away from the neighbour instead (or +-x, by index order, if they coincide).
-    rp_len = np.sqrt(dist_sq)
-    i_idx = np.arange(n)[:, None]
-    fb_x = np.where(
-        rp_len > 0.0, -rpx / np.where(rp_len > 0, rp_len, 1.0), np.where(i_idx < j, 1.0, -1.0)
+def run_step(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    pref: np.ndarray,
+    line_radius: np.ndarray,
+    max_speed: np.ndarray,
+    static: np.ndarray,
+    *,
+    tau: float,
+    dt: float,
+    neighbours: Neighbours,
+    obstacles: ObstacleSet,
+    time_horizon_obstacle: float,
+    moving: MovingObstacles,
+    moving_dist: float,
+    polygon: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled step (planner.orca_kernel.step) on validated float64 inputs; polygon =
+    (heading (n,), eps (n,), grid (G,), table (G, K, 2)) for NH-ORCA. Returns (result (n, 2),
+    fallback (n,))."""
+    n = pos.shape[0]
+    idx, cnt = _table(neighbours)
+    result = np.empty((n, 2))
+    fallback = np.empty(n, bool)
+    if polygon is None:
+        heading = eps = np.zeros(n)
+        grid, table = _NO_POLYGON
+    else:
+        heading, eps, grid, table = polygon
+    K.step(
+        pos,
+        vel,
+        pref,
+        line_radius,
+        max_speed,
+        static,
+        float(tau),
+        float(dt),
+        idx,
+        cnt,
+        obstacles.point,
+        obstacles.next,
+        obstacles.prev,
+        obstacles.direction,
+        obstacles.convex,
+        obstacles.node_vertex,
+        obstacles.node_left,
+        obstacles.node_right,
+        float(time_horizon_obstacle),
+        moving.positions,
+        moving.velocities,
+        moving.radii,
+        float(moving_dist),
+        polygon is not None,
+        np.ascontiguousarray(heading, dtype=np.float64),
+        np.ascontiguousarray(eps, dtype=np.float64),
+        np.ascontiguousarray(grid, dtype=np.float64),
+        np.ascontiguousarray(table, dtype=np.float64),
+        result,
+        fallback,
     )
-    fb_y = np.where(rp_len > 0.0, -rpy / np.where(rp_len > 0, rp_len, 1.0), 0.0)
-    c_ok = cw_len > 0.0
-    cux_w = np.where(c_ok, cwx / np.where(c_ok, cw_len, 1.0), fb_x)
-    cuy_w = np.where(c_ok, cwy / np.where(c_ok, cw_len, 1.0), fb_y)
-    col_dx, col_dy = cuy_w, -cux_w
-    col_s = comb_r * inv_dt - cw_len
-    col_ux, col_uy = col_s * cux_w, col_s * cuy_w
-
-    collide = ~(dist_sq > comb_r_sq)
-    dx = np.where(collide, col_dx, np.where(cutoff, cut_dx, leg_dx))
-    dy = np.where(collide, col_dy, np.where(cutoff, cut_dy, leg_dy))
-    ux = np.where(collide, col_ux, np.where(cutoff, cut_ux, leg_ux))
-    uy = np.where(collide, col_uy, np.where(cutoff, cut_uy, leg_uy))
-
-    share = np.full(j.shape, 0.5)
-    if static is not None:
-        share = np.where(static[j], 1.0, share)
-    point = np.stack([vel[:, None, 0] + share * ux, vel[:, None, 1] + share * uy], axis=-1)
-    direction = np.stack([dx, dy], axis=-1)
-    point = np.where(valid[..., None], point, 0.0)
-    direction = np.where(valid[..., None], direction, np.array([1.0, 0.0]))
-    return point, direction, valid
+    return result, fallback
 
 
 def orca_velocities(
@@ -178,6 +198,9 @@ def orca_velocities(
     neighbor_dist: float,
     max_neighbors: int,
     static: np.ndarray | None = None,
+    obstacles: ObstacleSet | Sequence[np.ndarray] = (),
+    time_horizon_obstacle: float = 2.0,
+    moving: MovingObstacles | tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """New holonomic velocities (n, 2), m/s: RVO2's computeNewVelocity for every robot.
 
@@ -185,6 +208,11 @@ def orca_velocities(
     preferred (n, 2) m/s; radii (n,) m; max_speed m/s (scalar or (n,)); tau time horizon, s;
     dt control period, s; neighbor_dist m; max_neighbors count; static (n,) bool optional:
     robots that do not react (output 0), avoided by the others with full responsibility.
+    obstacles: an ObstacleSet or a sequence of (k, 2) counter-clockwise vertex arrays (2 points
+    = a wall), avoided with RVO2's obstacle half-planes over ``time_horizon_obstacle`` s, among
+    the edges closer than time_horizon_obstacle * max_speed + radius (RVO2's range).
+    moving: discs that do not react (MovingObstacles or (positions (k, 2), velocities (k, 2),
+    radii (k,))): every robot closer than neighbor_dist to one takes the whole avoidance.
     """
     pos = np.asarray(positions, dtype=np.float64)
     n = pos.shape[0]
@@ -194,19 +222,32 @@ def orca_velocities(
             raise ValueError(f"{name} must have shape ({n}, 2), got {np.shape(a)}")
     if not (tau > 0 and dt > 0):
         raise ValueError(f"need tau > 0 and dt > 0 (got tau={tau}, dt={dt})")
-    point, direction, valid = orca_lines(
+    if not time_horizon_obstacle > 0:
+        raise ValueError(f"need time_horizon_obstacle > 0 (got {time_horizon_obstacle})")
+    pos = _f64(pos, (n, 2))
+    pref = _f64(pref, (n, 2))
+    vel = _f64(velocities, (n, 2))
+    rad = _f64(radii, (n,))
+    speed = _f64(max_speed, (n,))
+    _check_finite(positions=pos, velocities=vel, preferred=pref, radii=rad, max_speed=speed)
+    st = np.zeros(n, bool) if static is None else np.ascontiguousarray(static, dtype=bool)
+    if st.shape != (n,):
+        raise ValueError(f"static must have shape ({n},), got {st.shape}")
+    vel = np.ascontiguousarray(np.where(st[:, None], 0.0, vel))
+    nb = find_neighbours(pos, neighbor_dist, max_neighbors)
+    result, _ = run_step(
         pos,
-        velocities,
-        radii,
+        vel,
+        pref,
+        rad,
+        speed,
+        st,
         tau=tau,
         dt=dt,
-        neighbor_dist=neighbor_dist,
-        max_neighbors=max_neighbors,
-        static=static,
+        neighbours=nb,
+        obstacles=as_obstacle_set(obstacles),
+        time_horizon_obstacle=time_horizon_obstacle,
+        moving=as_moving(moving),
+        moving_dist=neighbor_dist,
     )
-    speed = np.broadcast_to(np.asarray(max_speed, dtype=np.float64), (n,))
-    result, fail = solve_lp2(point, direction, valid, pref, speed)
-    result = solve_lp3(point, direction, valid, 0, fail, result, speed)
-    if static is not None:
-        result[np.asarray(static, dtype=bool)] = 0.0
     return result
