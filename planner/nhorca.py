@@ -1,23 +1,28 @@
 """NH-ORCA (Alonso-Mora et al. 2010; seed paper eqs. 6-7): reciprocal collision avoidance for
-differential-drive robots, vectorised across robots.
+differential-drive robots, one compiled loop over the robots (planner.orca_kernel).
 
 Per robot i: eps_i = eps_max, shrunk so that r_i + r_j + 2 eps <= |p_i - p_j| for its
-neighbours; holonomic ORCA half-planes from the neighbours' positions and last collision-free
-holonomic velocities, radii r + eps_max (default; r + eps_i with margin="eps"); intersected
-with P_AHV (the convex polygon of holonomic velocities it tracks within eps_i), whose edges
-are hard lines (RVO2's obstacle-line role); v_cf = argmin ||v - v_pref|| by the 2-D LP, on
-failure the 3-D LP keeping P_AHV hard; then the unicycle controls of planner.tracking.
+neighbours, and so that the robot, tracking within eps_i, cannot reach an obstacle edge or a
+moving obstacle (eps_i <= gap); holonomic ORCA half-planes from the neighbours' positions and
+last collision-free holonomic velocities, radii r + eps_max (default; r + eps_i with
+margin="eps"), RVO2's obstacle half-planes with the same enlarged radius, and the half-planes of
+moving obstacles (full responsibility); intersected with P_AHV (the convex polygon of holonomic
+velocities it tracks within eps_i). Obstacle lines and the edges of P_AHV are hard lines (RVO2's
+obstacle-line role); v_cf = argmin ||v - v_pref|| by the 2-D LP, on failure the 3-D LP keeping
+them hard; then the unicycle controls of planner.tracking.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from planner.linprog import solve_lp2, solve_lp3
-from planner.orca import Neighbours, find_neighbours, orca_lines
-from planner.tracking import RobotLike, controls, polygon_lines, trackable_polygon
+from planner import orca_kernel as K
+from planner.obstacles import MovingObstacles, ObstacleSet, as_moving, as_obstacle_set
+from planner.orca import Neighbours, find_neighbours, run_step
+from planner.tracking import RobotLike, controls, polygon_table
 
 
 @dataclass(frozen=True)
@@ -42,31 +47,35 @@ def tracking_bounds(
     radii: np.ndarray,
     neighbours: Neighbours,
     eps_max: float,
+    *,
+    obstacles: ObstacleSet | Sequence[np.ndarray] = (),
+    moving: MovingObstacles | None = None,
 ) -> np.ndarray:
-    """eps_i = clip(min(eps_max, min_j (|p_i - p_j| - r_i - r_j) / 2), 0), m, over the
-    neighbour table (n, m). Symmetric, so r_i + r_j + eps_i + eps_j <= |p_i - p_j|."""
-    j = np.where(neighbours.valid, neighbours.index, 0)
-    gap = neighbours.dist - radii[:, None] - radii[j]
-    half = np.where(neighbours.valid, 0.5 * gap, np.inf)
-    eps = np.minimum(eps_max, half.min(axis=1, initial=np.inf))
-    return np.maximum(eps, 0.0)
-
-
-def _into_polygon(x: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Scale x (n, 2) towards the origin until it lies in the convex CCW polygon (n, K, 2).
-
-    A safety net only: the LPs keep x inside already, up to round-off (and up to RVO2's
-    parallel-line tolerance on nearly parallel polygon edges)."""
-    nxt = np.roll(poly, -1, axis=1)
-    e = nxt - poly
-    nrm = np.stack([e[..., 1], -e[..., 0]], axis=-1)  # outward
-    h = np.einsum("nkc,nkc->nk", nrm, poly)
-    proj = np.einsum("nkc,nc->nk", nrm, x)
-    out_edge = proj > h + 1e-15
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(out_edge & (proj > 0), h / proj, np.inf)
-    scale = np.clip(s.min(axis=1), 0.0, 1.0)
-    return x * scale[:, None]
+    """eps_i = clip(min(eps_max, min_j (|p_i - p_j| - r_i - r_j) / 2, gap to the obstacle
+    edges, gap to the moving obstacles), 0), m, over the neighbour table (n, m). Symmetric
+    between robots, so r_i + r_j + eps_i + eps_j <= |p_i - p_j|; obstacles do not move with
+    the robot, so it gets the whole gap to them."""
+    pos = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 2)
+    n = pos.shape[0]
+    obst = as_obstacle_set(obstacles)
+    mov = as_moving(moving)
+    idx = np.ascontiguousarray(np.where(neighbours.valid, neighbours.index, 0))
+    d2 = np.ascontiguousarray(np.where(neighbours.valid, neighbours.dist, np.inf) ** 2)
+    eps = np.empty(n)
+    K.tracking_eps(
+        pos,
+        np.ascontiguousarray(np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,))),
+        idx,
+        d2,
+        np.ascontiguousarray(neighbours.count),
+        float(eps_max),
+        obst.point,
+        obst.next,
+        mov.positions,
+        mov.radii,
+        eps,
+    )
+    return eps
 
 
 def nh_orca(
@@ -79,6 +88,9 @@ def nh_orca(
     static: np.ndarray | None = None,
     vertices: int = 16,
     margin: str = "eps_max",
+    obstacles: ObstacleSet | Sequence[np.ndarray] = (),
+    time_horizon_obstacle: float = 2.0,
+    moving: MovingObstacles | tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> NHOrcaResult:
     """One NH-ORCA step.
 
@@ -91,58 +103,58 @@ def nh_orca(
     collision branch) when closer, while P_AHV uses the shrunk eps_i. "eps": r + eps_i (the
     enlarged discs then touch whenever eps_i is limited by a neighbour). See docs/control.md
     for the swap statistics behind the default.
+    obstacles: static polygons (ObstacleSet or (k, 2) CCW vertex arrays), RVO2's obstacle
+    half-planes with the enlarged radius over time_horizon_obstacle s, kept hard.
+    moving: discs that do not react (planner.orca.orca_velocities), enlarged radius too.
     """
     if margin not in ("eps_max", "eps"):
         raise ValueError(f"margin must be 'eps_max' or 'eps', got {margin!r}")
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 2 or poses.shape[1] != 3:
         raise ValueError(f"poses must have shape (n, 3), got {poses.shape}")
+    if not time_horizon_obstacle > 0:
+        raise ValueError(f"need time_horizon_obstacle > 0 (got {time_horizon_obstacle})")
     n = poses.shape[0]
-    vel = np.asarray(velocities, dtype=np.float64).reshape(n, 2)
-    pref = np.asarray(preferred, dtype=np.float64).reshape(n, 2)
-    pos = poses[:, :2]
-    heading = poses[:, 2]
-    if static is not None:
-        static = np.asarray(static, dtype=bool).reshape(n)
-    radii = np.full(n, float(robot.radius))
+    vel = np.ascontiguousarray(np.asarray(velocities, dtype=np.float64).reshape(n, 2))
+    pref = np.ascontiguousarray(np.asarray(preferred, dtype=np.float64).reshape(n, 2))
+    pos = np.ascontiguousarray(poses[:, :2])
+    heading = np.ascontiguousarray(poses[:, 2])
+    for name, a in (("poses", poses), ("velocities", vel), ("preferred", pref)):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be finite")
+    st = np.zeros(n, bool) if static is None else np.ascontiguousarray(static, dtype=bool)
+    st = st.reshape(n)
+    vel = np.ascontiguousarray(np.where(st[:, None], 0.0, vel))
+    obst = as_obstacle_set(obstacles)
+    mov = as_moving(moving)
+    radius = float(robot.radius)
+    eps_max = float(robot.max_tracking_error)
+    radii = np.full(n, radius)
     nb = find_neighbours(pos, robot.neighbor_dist, robot.max_neighbors)
-    eps = tracking_bounds(pos, radii, nb, float(robot.max_tracking_error))
-
-    o_point, o_dir, o_valid = orca_lines(
+    eps = tracking_bounds(pos, radii, nb, eps_max, obstacles=obst, moving=mov)
+    line_radius = radii + (eps if margin == "eps" else eps_max)
+    v_lim = float(robot.linear_speed_limit)
+    grid, table = polygon_table(robot, vertices=vertices)
+    result, fallback = run_step(
         pos,
         vel,
-        radii + (eps if margin == "eps" else float(robot.max_tracking_error)),
+        pref,
+        np.ascontiguousarray(line_radius),
+        np.full(n, v_lim),
+        st,
         tau=float(robot.time_horizon),
         dt=float(dt),
-        neighbor_dist=float(robot.neighbor_dist),
-        max_neighbors=int(robot.max_neighbors),
-        static=static,
         neighbours=nb,
+        obstacles=obst,
+        time_horizon_obstacle=time_horizon_obstacle,
+        moving=mov,
+        moving_dist=float(robot.neighbor_dist),
+        polygon=(heading, eps, grid, table),
     )
-    poly = trackable_polygon(heading, eps, robot, vertices=vertices)
-    h_point, h_dir, h_valid = polygon_lines(poly)
-    point = np.concatenate([h_point, o_point], axis=1)
-    direction = np.concatenate([h_dir, o_dir], axis=1)
-    valid = np.concatenate([h_valid, o_valid], axis=1)
-    if static is not None:
-        valid = valid & ~static[:, None]  # their answer is 0 anyway: skip their LPs
-
-    v_lim = float(robot.linear_speed_limit)
-    num_hard = h_point.shape[1]
-    m_all = valid.shape[1]
-    result, fail = solve_lp2(point, direction, valid, pref, v_lim)
-    failed = fail < m_all
-    result = solve_lp3(point, direction, valid, num_hard, fail, result, v_lim)
-    result = _into_polygon(result, poly)
-    # eps == 0 collapses P_AHV to the point 0 (no valid edge left): stand still.
-    result[~h_valid.any(axis=1)] = 0.0
-    if static is not None:
-        result[static] = 0.0
     v, w = controls(result, heading, robot)
-    if static is not None:
-        v = np.where(static, 0.0, v)
-        w = np.where(static, 0.0, w)
-    return NHOrcaResult(holonomic=result, v=v, w=w, eps=eps, fallback=failed)
+    v = np.where(st, 0.0, v)
+    w = np.where(st, 0.0, w)
+    return NHOrcaResult(holonomic=result, v=v, w=w, eps=eps, fallback=fallback)
 
 
 def bench_scene(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -282,6 +282,12 @@ def _key(robot: RobotLike) -> tuple:
     )
 
 
+def polygon_table(robot: RobotLike, *, vertices: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """The precomputed P_AHV table: (grid (G,) m, polygons (G, vertices, 2) m/s, robot frame),
+    what trackable_polygon_local looks robots up in (cached per robot type)."""
+    return _table(_key(robot), int(vertices))
+
+
 def trackable_polygon_local(eps: np.ndarray, robot: RobotLike, *, vertices: int = 16) -> np.ndarray:
     """P_AHV in the robot frame (heading +x): (n, vertices, 2) m/s, CCW, convex.
 
