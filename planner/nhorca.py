@@ -21,8 +21,8 @@ import numpy as np
 
 from planner import orca_kernel as K
 from planner.obstacles import MovingObstacles, ObstacleSet, as_moving, as_obstacle_set
-from planner.orca import Neighbours, find_neighbours, run_step
-from planner.tracking import RobotLike, controls, polygon_table
+from planner.orca import Neighbours, obstacle_args
+from planner.tracking import RobotLike, angular_limit, polygon_table
 
 
 @dataclass(frozen=True)
@@ -125,35 +125,45 @@ def nh_orca(
     st = np.zeros(n, bool) if static is None else np.ascontiguousarray(static, dtype=bool)
     st = st.reshape(n)
     vel = np.ascontiguousarray(np.where(st[:, None], 0.0, vel))
-    obst = as_obstacle_set(obstacles)
     mov = as_moving(moving)
-    radius = float(robot.radius)
-    eps_max = float(robot.max_tracking_error)
-    radii = np.full(n, radius)
-    nb = find_neighbours(pos, robot.neighbor_dist, robot.max_neighbors)
-    eps = tracking_bounds(pos, radii, nb, eps_max, obstacles=obst, moving=mov)
-    line_radius = radii + (eps if margin == "eps" else eps_max)
-    v_lim = float(robot.linear_speed_limit)
-    grid, table = polygon_table(robot, vertices=vertices)
-    result, fallback = run_step(
+    table = polygon_table(robot, vertices=vertices)
+    result = np.empty((n, 2))
+    v = np.empty(n)
+    w = np.empty(n)
+    eps = np.empty(n)
+    fallback = np.empty(n, bool)
+    K.nh_all(
         pos,
+        heading,
         vel,
         pref,
-        np.ascontiguousarray(line_radius),
-        np.full(n, v_lim),
+        float(robot.radius),
+        float(robot.max_tracking_error),
+        margin == "eps",
+        float(robot.linear_speed_limit),
         st,
-        tau=float(robot.time_horizon),
-        dt=float(dt),
-        neighbours=nb,
-        obstacles=obst,
-        time_horizon_obstacle=time_horizon_obstacle,
-        moving=mov,
-        moving_dist=float(robot.neighbor_dist),
-        polygon=(heading, eps, grid, table),
+        float(robot.time_horizon),
+        float(dt),
+        float(robot.neighbor_dist),
+        int(robot.max_neighbors),
+        *obstacle_args(as_obstacle_set(obstacles)),
+        float(time_horizon_obstacle),
+        mov.positions,
+        mov.velocities,
+        mov.radii,
+        table.grid,
+        table.vertices,
+        table.edge_dir,
+        table.edge_len,
+        float(robot.orientation_time),
+        float(angular_limit(robot)),
+        float(robot.wheel_base),
+        result,
+        v,
+        w,
+        eps,
+        fallback,
     )
-    v, w = controls(result, heading, robot)
-    v = np.where(st, 0.0, v)
-    w = np.where(st, 0.0, w)
     return NHOrcaResult(holonomic=result, v=v, w=w, eps=eps, fallback=fallback)
 
 

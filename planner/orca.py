@@ -119,71 +119,19 @@ def orca_lines(
     return point, direction, nb.valid
 
 
-_NO_POLYGON = (np.ones(1), np.zeros((1, 1, 2)))
-
-
-def run_step(
-    pos: np.ndarray,
-    vel: np.ndarray,
-    pref: np.ndarray,
-    line_radius: np.ndarray,
-    max_speed: np.ndarray,
-    static: np.ndarray,
-    *,
-    tau: float,
-    dt: float,
-    neighbours: Neighbours,
-    obstacles: ObstacleSet,
-    time_horizon_obstacle: float,
-    moving: MovingObstacles,
-    moving_dist: float,
-    polygon: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The compiled step (planner.orca_kernel.step) on validated float64 inputs; polygon =
-    (heading (n,), eps (n,), grid (G,), table (G, K, 2)) for NH-ORCA. Returns (result (n, 2),
-    fallback (n,))."""
-    n = pos.shape[0]
-    idx, cnt = _table(neighbours)
-    result = np.empty((n, 2))
-    fallback = np.empty(n, bool)
-    if polygon is None:
-        heading = eps = np.zeros(n)
-        grid, table = _NO_POLYGON
-    else:
-        heading, eps, grid, table = polygon
-    K.step(
-        pos,
-        vel,
-        pref,
-        line_radius,
-        max_speed,
-        static,
-        float(tau),
-        float(dt),
-        idx,
-        cnt,
-        obstacles.point,
-        obstacles.next,
-        obstacles.prev,
-        obstacles.direction,
-        obstacles.convex,
-        obstacles.node_vertex,
-        obstacles.node_left,
-        obstacles.node_right,
-        float(time_horizon_obstacle),
-        moving.positions,
-        moving.velocities,
-        moving.radii,
-        float(moving_dist),
-        polygon is not None,
-        np.ascontiguousarray(heading, dtype=np.float64),
-        np.ascontiguousarray(eps, dtype=np.float64),
-        np.ascontiguousarray(grid, dtype=np.float64),
-        np.ascontiguousarray(table, dtype=np.float64),
-        result,
-        fallback,
+def obstacle_args(obstacles: ObstacleSet) -> tuple:
+    """An ObstacleSet's arrays in the order the kernels take them."""
+    o = obstacles
+    return (
+        o.point,
+        o.next,
+        o.prev,
+        o.direction,
+        o.convex,
+        o.node_vertex,
+        o.node_left,
+        o.node_right,
     )
-    return result, fallback
 
 
 def orca_velocities(
@@ -234,20 +182,26 @@ def orca_velocities(
     if st.shape != (n,):
         raise ValueError(f"static must have shape ({n},), got {st.shape}")
     vel = np.ascontiguousarray(np.where(st[:, None], 0.0, vel))
-    nb = find_neighbours(pos, neighbor_dist, max_neighbors)
-    result, _ = run_step(
+    mov = as_moving(moving)
+    result = np.empty((n, 2))
+    fallback = np.empty(n, bool)
+    K.orca_all(
         pos,
         vel,
         pref,
         rad,
         speed,
         st,
-        tau=tau,
-        dt=dt,
-        neighbours=nb,
-        obstacles=as_obstacle_set(obstacles),
-        time_horizon_obstacle=time_horizon_obstacle,
-        moving=as_moving(moving),
-        moving_dist=neighbor_dist,
+        float(tau),
+        float(dt),
+        float(neighbor_dist),
+        int(max_neighbors),
+        *obstacle_args(as_obstacle_set(obstacles)),
+        float(time_horizon_obstacle),
+        mov.positions,
+        mov.velocities,
+        mov.radii,
+        result,
+        fallback,
     )
     return result

@@ -510,10 +510,11 @@ def obstacle_lines(
 
 
 @njit(cache=True)
-def _polygon(eps, heading, grid, table, out):
-    """P_AHV of planner.tracking.trackable_polygon for one robot, into out (K, 2): the table
-    polygon of the largest grid value <= eps (scaled by eps / grid[0] below the grid), rotated
-    by the heading."""
+def _polygon(eps, heading, grid, t_vert, t_dir, t_len, poly, lines, c):
+    """P_AHV of planner.tracking.trackable_polygon for one robot: the table polygon of the
+    largest grid value <= eps (scaled by eps / grid[0] below the grid), rotated by the heading,
+    into poly (K, 2), and its edges as lines from row c on (edges shorter than 1e-12 m/s
+    skipped, as planner.tracking.polygon_lines marks them invalid). Returns the new count."""
     g = grid.shape[0]
     e = max(eps, 0.0)
     lo = 0
@@ -526,27 +527,19 @@ def _polygon(eps, heading, grid, table, out):
             hi = mid
     k = min(max(lo - 1, 0), g - 1)
     scale = e / grid[0] if e < grid[0] else 1.0
-    c = math.cos(heading)
-    s = math.sin(heading)
-    for v in range(table.shape[1]):
-        x = table[k, v, 0] * scale
-        y = table[k, v, 1] * scale
-        out[v, 0] = c * x - s * y
-        out[v, 1] = s * x + c * y
-
-
-@njit(cache=True)
-def _polygon_lines(poly, lines, c):
-    """The edges of the CCW polygon poly (K, 2) as lines from row c on (zero-length edges
-    skipped, as planner.tracking.polygon_lines marks them invalid). Returns the new count."""
-    K = poly.shape[0]
-    for v in range(K):
-        w = v + 1 if v + 1 < K else 0
-        ex = poly[w, 0] - poly[v, 0]
-        ey = poly[w, 1] - poly[v, 1]
-        length = math.hypot(ex, ey)
-        if length > 1e-12:
-            c = _add(lines, c, poly[v, 0], poly[v, 1], ex / length, ey / length)
+    cs = math.cos(heading)
+    sn = math.sin(heading)
+    for v in range(t_vert.shape[1]):
+        x = t_vert[k, v, 0] * scale
+        y = t_vert[k, v, 1] * scale
+        px = cs * x - sn * y
+        py = sn * x + cs * y
+        poly[v, 0] = px
+        poly[v, 1] = py
+        if t_len[k, v] * scale > 1e-12:
+            dx = t_dir[k, v, 0]
+            dy = t_dir[k, v, 1]
+            c = _add(lines, c, px, py, cs * dx - sn * dy, sn * dx + cs * dy)
     return c
 
 
@@ -627,7 +620,9 @@ def step(
     heading,
     eps,
     poly_grid,
-    poly_table,
+    poly_vert,
+    poly_dir,
+    poly_len,
     result,
     fallback,
 ):
@@ -639,7 +634,8 @@ def step(
     others take the whole avoidance against them, and vel must hold 0 for them); nb_idx (n, m),
     nb_cnt (n,): the neighbour table; o_*: an ObstacleSet's arrays, tau_obst its time horizon;
     m_pos, m_vel (k, 2), m_rad (k,): moving obstacles, those closer than moving_dist count;
-    heading, eps (n,), poly_grid (G,), poly_table (G, K, 2): P_AHV (use_polygon only).
+    heading, eps (n,), poly_grid (G,), poly_vert, poly_dir (G, K, 2), poly_len (G, K): P_AHV
+    (planner.tracking.PolygonTable; use_polygon only).
     Writes result (n, 2) and fallback (n,) (True where the 3-D program ran).
     Lines per robot: obstacle lines, P_AHV edges (hard), moving obstacles, robots (soft).
     """
@@ -647,7 +643,7 @@ def step(
     m = nb_idx.shape[1]
     n_vert = o_point.shape[0]
     n_mov = m_pos.shape[0]
-    K = poly_table.shape[1] if use_polygon else 0
+    K = poly_vert.shape[1] if use_polygon else 0
     cap = n_vert + K + n_mov + m + 1
     lines = np.empty((cap, 4))
     proj = np.empty((cap, 4))
@@ -682,9 +678,10 @@ def step(
                 lines, nb_v, nb_d2, stack_node, stack_stage,
             )  # fmt: skip
         if use_polygon:
-            _polygon(eps[i], heading[i], poly_grid, poly_table, poly)
             c_before = c
-            c = _polygon_lines(poly, lines, c)
+            c = _polygon(
+                eps[i], heading[i], poly_grid, poly_vert, poly_dir, poly_len, poly, lines, c
+            )
             if c == c_before:  # eps = 0: P_AHV is the point 0, stand still
                 result[i, 0] = 0.0
                 result[i, 1] = 0.0
@@ -743,3 +740,143 @@ def agent_lines_table(pos, vel, line_radius, static, nb_idx, nb_cnt, tau, dt, po
                 point[i, q, 1] = 0.0
                 direction[i, q, 0] = 1.0
                 direction[i, q, 1] = 0.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Unicycle controls and the whole calls
+
+
+@njit(cache=True)
+def unicycle_controls(vh, heading, t_o, w_lim, v_lim, wheel_base, v, w):
+    """planner.tracking.controls: v (n,) m/s, w (n,) rad/s tracking vh (n, 2) from heading."""
+    two_pi = 2.0 * math.pi
+    for i in range(vh.shape[0]):
+        speed = math.hypot(vh[i, 0], vh[i, 1])
+        theta = 0.0
+        if speed > 1e-12:
+            theta = (math.atan2(vh[i, 1], vh[i, 0]) - heading[i] + math.pi) % two_pi - math.pi
+            if theta == -math.pi:
+                theta = math.pi
+        sign = 1.0 if theta > 0.0 else (-1.0 if theta < 0.0 else 0.0)
+        wi = sign * min(abs(theta) / t_o, w_lim)
+        v_cap = max(v_lim - abs(wi) * 0.5 * wheel_base, 0.0)
+        h = 0.5 * abs(theta)
+        if h < 1e-6:
+            ratio = 1.0 - h * h / 3.0
+        else:
+            t = math.tan(h)
+            ratio = h / (1.0 if t == 0.0 else t)
+        ratio = max(ratio, 0.0)
+        v[i] = min(max(speed * ratio, 0.0), v_cap)
+        w[i] = wi
+
+
+@njit(cache=True)
+def orca_all(
+    pos,
+    vel,
+    pref,
+    radius,
+    max_speed,
+    static,
+    tau,
+    dt,
+    neighbor_dist,
+    max_neighbors,
+    o_point,
+    o_next,
+    o_prev,
+    o_dir,
+    o_convex,
+    o_node_vertex,
+    o_node_left,
+    o_node_right,
+    tau_obst,
+    m_pos,
+    m_vel,
+    m_rad,
+    result,
+    fallback,
+):
+    """Holonomic ORCA for every robot: neighbours, then step() (arguments as there)."""
+    n = pos.shape[0]
+    m = max(max_neighbors, 0)
+    idx = np.empty((n, m), np.int64)
+    d2 = np.empty((n, m))
+    cnt = np.empty(n, np.int64)
+    neighbour_table(pos, neighbor_dist, m, idx, d2, cnt)
+    none = np.zeros(n)
+    step(
+        pos, vel, pref, radius, max_speed, static, tau, dt, idx, cnt,
+        o_point, o_next, o_prev, o_dir, o_convex, o_node_vertex, o_node_left, o_node_right,
+        tau_obst, m_pos, m_vel, m_rad, neighbor_dist,
+        False, none, none, np.ones(1), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1)),
+        result, fallback,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def nh_all(
+    pos,
+    heading,
+    vel,
+    pref,
+    radius,
+    eps_max,
+    margin_eps,
+    v_lim,
+    static,
+    tau,
+    dt,
+    neighbor_dist,
+    max_neighbors,
+    o_point,
+    o_next,
+    o_prev,
+    o_dir,
+    o_convex,
+    o_node_vertex,
+    o_node_left,
+    o_node_right,
+    tau_obst,
+    m_pos,
+    m_vel,
+    m_rad,
+    poly_grid,
+    poly_vert,
+    poly_dir,
+    poly_len,
+    t_o,
+    w_lim,
+    wheel_base,
+    result,
+    v,
+    w,
+    eps,
+    fallback,
+):
+    """NH-ORCA for every robot: neighbours, eps (tracking_eps), step() with P_AHV (radii
+    radius + eps_max, or radius + eps_i with margin_eps), then the unicycle controls."""
+    n = pos.shape[0]
+    m = max(max_neighbors, 0)
+    idx = np.empty((n, m), np.int64)
+    d2 = np.empty((n, m))
+    cnt = np.empty(n, np.int64)
+    neighbour_table(pos, neighbor_dist, m, idx, d2, cnt)
+    radii = np.full(n, radius)
+    tracking_eps(pos, radii, idx, d2, cnt, eps_max, o_point, o_next, m_pos, m_rad, eps)
+    line_radius = np.empty(n)
+    for i in range(n):
+        line_radius[i] = radius + (eps[i] if margin_eps else eps_max)
+    step(
+        pos, vel, pref, line_radius, np.full(n, v_lim), static, tau, dt, idx, cnt,
+        o_point, o_next, o_prev, o_dir, o_convex, o_node_vertex, o_node_left, o_node_right,
+        tau_obst, m_pos, m_vel, m_rad, neighbor_dist,
+        True, heading, eps, poly_grid, poly_vert, poly_dir, poly_len,
+        result, fallback,
+    )  # fmt: skip
+    unicycle_controls(result, heading, t_o, w_lim, v_lim, wheel_base, v, w)
+    for i in range(n):
+        if static[i]:
+            v[i] = 0.0
+            w[i] = 0.0

@@ -24,6 +24,7 @@ Forward driving only (v >= 0).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Protocol
 
@@ -282,10 +283,40 @@ def _key(robot: RobotLike) -> tuple:
     )
 
 
-def polygon_table(robot: RobotLike, *, vertices: int = 16) -> tuple[np.ndarray, np.ndarray]:
-    """The precomputed P_AHV table: (grid (G,) m, polygons (G, vertices, 2) m/s, robot frame),
-    what trackable_polygon_local looks robots up in (cached per robot type)."""
-    return _table(_key(robot), int(vertices))
+@dataclass(frozen=True)
+class PolygonTable:
+    """The precomputed P_AHV polygons of one robot type, robot frame (heading +x).
+
+    grid (G,) m: the eps values; vertices (G, K, 2) m/s, CCW; edge_dir (G, K, 2): unit
+    direction of the edge from vertex k to k+1 ((1, 0) for a zero-length edge);
+    edge_len (G, K) m/s: its length. A rotation keeps the unit directions and the lengths, a
+    scale (eps below the grid) the directions: what the compiled NH-ORCA kernel uses instead of
+    normalising every edge of every robot's polygon on every tick.
+    """
+
+    grid: np.ndarray
+    vertices: np.ndarray
+    edge_dir: np.ndarray
+    edge_len: np.ndarray
+
+
+@lru_cache(maxsize=16)
+def _polygon_table(robot_key: tuple, vertices: int) -> PolygonTable:
+    grid, polys = _table(robot_key, vertices)
+    e = np.roll(polys, -1, axis=1) - polys
+    length = np.hypot(e[..., 0], e[..., 1])
+    ok = length > 0.0
+    direction = np.where(ok[..., None], e / np.where(ok, length, 1.0)[..., None], [1.0, 0.0])
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (grid, polys, direction, length)]
+    for a in arrays:
+        a.setflags(write=False)
+    return PolygonTable(*arrays)
+
+
+def polygon_table(robot: RobotLike, *, vertices: int = 16) -> PolygonTable:
+    """The precomputed P_AHV table that trackable_polygon_local looks robots up in (cached
+    per robot type and vertex count)."""
+    return _polygon_table(_key(robot), int(vertices))
 
 
 def trackable_polygon_local(eps: np.ndarray, robot: RobotLike, *, vertices: int = 16) -> np.ndarray:
