@@ -2,8 +2,8 @@
 differential-drive robots, one compiled loop over the robots (planner.orca_kernel).
 
 Per robot i: eps_i = eps_max, shrunk so that r_i + r_j + 2 eps <= |p_i - p_j| for its
-neighbours, and so that the robot, tracking within eps_i, cannot reach an obstacle edge or a
-moving obstacle (eps_i <= gap); holonomic ORCA half-planes from the neighbours' positions and
+neighbours, and to half its gap to an obstacle edge or a moving obstacle (tracking within
+eps_i it cannot reach them); holonomic ORCA half-planes from the neighbours' positions and
 last collision-free holonomic velocities, radii r + eps_max (default; r + eps_i with
 margin="eps"), RVO2's obstacle half-planes with the same enlarged radius, and the half-planes of
 moving obstacles (full responsibility); intersected with P_AHV (the convex polygon of holonomic
@@ -51,10 +51,10 @@ def tracking_bounds(
     obstacles: ObstacleSet | Sequence[np.ndarray] = (),
     moving: MovingObstacles | None = None,
 ) -> np.ndarray:
-    """eps_i = clip(min(eps_max, min_j (|p_i - p_j| - r_i - r_j) / 2, gap to the obstacle
-    edges, gap to the moving obstacles), 0), m, over the neighbour table (n, m). Symmetric
-    between robots, so r_i + r_j + eps_i + eps_j <= |p_i - p_j|; obstacles do not move with
-    the robot, so it gets the whole gap to them."""
+    """eps_i = clip(min(eps_max, min_j (|p_i - p_j| - r_i - r_j) / 2, half the gap to every
+    obstacle edge and moving obstacle it does not overlap), 0), m, over the neighbour table
+    (n, m). Symmetric between robots, so r_i + r_j + eps_i + eps_j <= |p_i - p_j|
+    (planner.orca_kernel.tracking_eps says why half of an obstacle gap)."""
     pos = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 2)
     n = pos.shape[0]
     obst = as_obstacle_set(obstacles)

@@ -568,8 +568,11 @@ def _into_polygon(res, poly):
 
 @njit(cache=True)
 def tracking_eps(pos, radii, nb_idx, nb_d2, nb_cnt, eps_max, point, nxt, m_pos, m_rad, eps):
-    """NH-ORCA's eps_i (m): min(eps_max, half the gap to every neighbour, the gap to every
-    obstacle edge and to every moving obstacle), clipped at 0, into eps (n,)."""
+    """NH-ORCA's eps_i (m) into eps (n,): min(eps_max, half the gap to every neighbour, half
+    the gap to every obstacle edge and moving obstacle), clipped at 0. Half, not all, of the
+    gap to an obstacle: a robot facing a wall while it slides along would otherwise use up the
+    whole gap in one tick and stop for good at eps = 0; a robot that already overlaps an
+    obstacle ignores it here (its half-plane still forbids going deeper), so it can get out."""
     n = pos.shape[0]
     for i in range(n):
         e = eps_max
@@ -585,9 +588,13 @@ def tracking_eps(pos, radii, nb_idx, nb_d2, nb_cnt, eps_max, point, nxt, m_pos, 
             ey = point[nxt[v], 1] - ay
             t = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
             t = min(max(t, 0.0), 1.0)
-            e = min(e, math.hypot(px - ax - t * ex, py - ay - t * ey) - radii[i])
+            gap = math.hypot(px - ax - t * ex, py - ay - t * ey) - radii[i]
+            if gap > 0.0:
+                e = min(e, 0.5 * gap)
         for k in range(m_pos.shape[0]):
-            e = min(e, math.hypot(m_pos[k, 0] - px, m_pos[k, 1] - py) - radii[i] - m_rad[k])
+            gap = math.hypot(m_pos[k, 0] - px, m_pos[k, 1] - py) - radii[i] - m_rad[k]
+            if gap > 0.0:
+                e = min(e, 0.5 * gap)
         eps[i] = max(e, 0.0)
 
 

@@ -12,7 +12,9 @@ HELP = "performance report (medians, ratios) as JSON"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="F", help="write the report to this file")
     parser.add_argument(
-        "--section", action="append", help="only these sections (planner, avoidance, tracker, radio, bus)"
+        "--section",
+        action="append",
+        help="only these sections (planner, avoidance, tracker, radio, bus)",
     )
     parser.add_argument("--quick", action="store_true", help="few repetitions (for tests)")
 

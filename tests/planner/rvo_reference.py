@@ -202,3 +202,227 @@ def orca_step(
         )
         out.append(solve(lines, 0, max_speed, tuple(map(float, preferred[i]))))
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Obstacles: RVO2's KdTree::queryObstacleTreeRecursive, Agent::insertObstacleNeighbor and the
+# obstacle half-planes of Agent::computeNewVelocity, on a planner.obstacles.ObstacleSet (its
+# vertex ring after RVO2's splits and its tree), one agent at a time.
+
+
+def left_of(a, b, c):
+    return det(sub(a, c), sub(b, a))
+
+
+def obstacle_neighbours(obs, pos, range_sq):
+    """Edge ids (first vertex) in RVO2's obstacleNeighbors_ order."""
+    found = []  # (distSq, vertex), insertion-sorted as RVO2 does
+
+    def insert(v1):
+        a = tuple(obs.point[v1])
+        b = tuple(obs.point[obs.next[v1]])
+        ab = sub(b, a)
+        r = dot(sub(pos, a), ab) / dot(ab, ab)
+        if r < 0.0:
+            d2 = dot(sub(pos, a), sub(pos, a))
+        elif r > 1.0:
+            d2 = dot(sub(pos, b), sub(pos, b))
+        else:
+            q = sub(pos, add(a, mul(r, ab)))
+            d2 = dot(q, q)
+        if d2 < range_sq:
+            found.append((d2, v1))
+            i = len(found) - 1
+            while i != 0 and d2 < found[i - 1][0]:
+                found[i] = found[i - 1]
+                i -= 1
+            found[i] = (d2, v1)
+
+    def query(node):
+        if node < 0:
+            return
+        v1 = int(obs.node_vertex[node])
+        a = tuple(obs.point[v1])
+        b = tuple(obs.point[obs.next[v1]])
+        agent_left = left_of(a, b, pos)
+        query(int(obs.node_left[node] if agent_left >= 0.0 else obs.node_right[node]))
+        if agent_left * agent_left / dot(sub(b, a), sub(b, a)) < range_sq:
+            if agent_left < 0.0:
+                insert(v1)
+            query(int(obs.node_right[node] if agent_left >= 0.0 else obs.node_left[node]))
+
+    if obs.node_vertex.shape[0]:
+        query(0)
+    return [v for _, v in found]
+
+
+def legs_from(rel, dist_sq, radius):
+    """Left and right leg directions of the disc of `radius` around a vertex at rel."""
+    leg = math.sqrt(dist_sq - radius * radius)
+    left = ((rel[0] * leg - rel[1] * radius) / dist_sq, (rel[0] * radius + rel[1] * leg) / dist_sq)
+    right = (
+        (rel[0] * leg + rel[1] * radius) / dist_sq,
+        (-rel[0] * radius + rel[1] * leg) / dist_sq,
+    )
+    return left, right
+
+
+def dist_to(vel, c, d, tt):
+    q = sub(vel, add(c, mul(tt, d)))
+    return dot(q, q)
+
+
+def obstacle_lines(obs, pos, vel, radius, tau_obst, max_speed):
+    """The obstacle ORCA lines of one agent (RVO2's first numObstLines lines)."""
+    inv = 1.0 / tau_obst
+    lines = []
+    P = [tuple(p) for p in obs.point]
+    D = [tuple(d) for d in obs.direction]
+    nxt, prv, convex = obs.next, obs.prev, obs.convex
+    reach = tau_obst * max_speed + radius
+    for o1 in obstacle_neighbours(obs, pos, reach * reach):
+        o2 = int(nxt[o1])
+        rel1 = sub(P[o1], pos)
+        rel2 = sub(P[o2], pos)
+        covered = False
+        for lp, ld in lines:
+            if (
+                det(sub(mul(inv, rel1), lp), ld) - inv * radius >= -EPS
+                and det(sub(mul(inv, rel2), lp), ld) - inv * radius >= -EPS
+            ):
+                covered = True
+                break
+        if covered:
+            continue
+        dist_sq1 = dot(rel1, rel1)
+        dist_sq2 = dot(rel2, rel2)
+        radius_sq = radius * radius
+        ov = sub(P[o2], P[o1])
+        s = dot(mul(-1.0, rel1), ov) / dot(ov, ov)
+        dl = sub(mul(-1.0, rel1), mul(s, ov))
+        dist_sq_line = dot(dl, dl)
+        if s < 0.0 and dist_sq1 <= radius_sq:
+            if convex[o1]:
+                lines.append(((0.0, 0.0), normalize((-rel1[1], rel1[0]))))
+            continue
+        if s > 1.0 and dist_sq2 <= radius_sq:
+            if convex[o2] and det(rel2, D[o2]) >= 0.0:
+                lines.append(((0.0, 0.0), normalize((-rel2[1], rel2[0]))))
+            continue
+        if 0.0 <= s <= 1.0 and dist_sq_line <= radius_sq:
+            lines.append(((0.0, 0.0), mul(-1.0, D[o1])))
+            continue
+
+        if s < 0.0 and dist_sq_line <= radius_sq:
+            if not convex[o1]:
+                continue
+            o2 = o1
+            left_leg, right_leg = legs_from(rel1, dist_sq1, radius)
+        elif s > 1.0 and dist_sq_line <= radius_sq:
+            if not convex[o2]:
+                continue
+            o1 = o2
+            left_leg, right_leg = legs_from(rel2, dist_sq2, radius)
+        else:
+            left_leg = legs_from(rel1, dist_sq1, radius)[0] if convex[o1] else mul(-1.0, D[o1])
+            right_leg = legs_from(rel2, dist_sq2, radius)[1] if convex[o2] else D[o1]
+        left_nb = int(prv[o1])
+        left_foreign = right_foreign = False
+        if convex[o1] and det(left_leg, mul(-1.0, D[left_nb])) >= 0.0:
+            left_leg = mul(-1.0, D[left_nb])
+            left_foreign = True
+        if convex[o2] and det(right_leg, D[o2]) <= 0.0:
+            right_leg = D[o2]
+            right_foreign = True
+        left_cut = mul(inv, sub(P[o1], pos))
+        right_cut = mul(inv, sub(P[o2], pos))
+        cut_vec = sub(right_cut, left_cut)
+        t = 0.5 if o1 == o2 else dot(sub(vel, left_cut), cut_vec) / dot(cut_vec, cut_vec)
+        t_left = dot(sub(vel, left_cut), left_leg)
+        t_right = dot(sub(vel, right_cut), right_leg)
+        if (t < 0.0 and t_left < 0.0) or (o1 == o2 and t_left < 0.0 and t_right < 0.0):
+            uw = normalize(sub(vel, left_cut))
+            lines.append((add(left_cut, mul(radius * inv, uw)), (uw[1], -uw[0])))
+            continue
+        if t > 1.0 and t_right < 0.0:
+            uw = normalize(sub(vel, right_cut))
+            lines.append((add(right_cut, mul(radius * inv, uw)), (uw[1], -uw[0])))
+            continue
+
+        inf = float("inf")
+        d_cut = inf if (t < 0.0 or t > 1.0 or o1 == o2) else dist_to(vel, left_cut, cut_vec, t)
+        d_left = inf if t_left < 0.0 else dist_to(vel, left_cut, left_leg, t_left)
+        d_right = inf if t_right < 0.0 else dist_to(vel, right_cut, right_leg, t_right)
+        if d_cut <= d_left and d_cut <= d_right:
+            d = mul(-1.0, D[o1])
+            lines.append((add(left_cut, mul(radius * inv, (-d[1], d[0]))), d))
+            continue
+        if d_left <= d_right:
+            if left_foreign:
+                continue
+            d = left_leg
+            lines.append((add(left_cut, mul(radius * inv, (-d[1], d[0]))), d))
+            continue
+        if right_foreign:
+            continue
+        d = mul(-1.0, right_leg)
+        lines.append((add(right_cut, mul(radius * inv, (-d[1], d[0]))), d))
+    return lines
+
+
+def moving_lines(pos, vel, radius, moving, neighbor_dist, tau, dt):
+    """Lines against non-reacting discs (positions, velocities, radii) closer than
+    neighbor_dist, in their order: agent lines with the whole avoidance."""
+    m_pos, m_vel, m_rad = moving
+    near = [
+        (tuple(map(float, m_pos[k])), tuple(map(float, m_vel[k])), float(m_rad[k]), True)
+        for k in range(len(m_pos))
+        if dot(sub(tuple(m_pos[k]), pos), sub(tuple(m_pos[k]), pos)) < neighbor_dist**2
+    ]
+    return agent_lines(pos, vel, radius, near, tau, dt)
+
+
+def orca_step_obstacles(
+    positions,
+    velocities,
+    preferred,
+    radii,
+    max_speed,
+    tau,
+    dt,
+    neighbor_dist,
+    max_neighbors,
+    obs,
+    tau_obst,
+    moving=None,
+):
+    """orca_step with RVO2's obstacles (an ObstacleSet) and moving obstacles."""
+    n = len(positions)
+    out = []
+    for i in range(n):
+        p = tuple(map(float, positions[i]))
+        v = tuple(map(float, velocities[i]))
+        r = float(radii[i])
+        hard = obstacle_lines(obs, p, v, r, tau_obst, max_speed)
+        soft = []
+        if moving is not None:
+            soft += moving_lines(p, v, r, moving, neighbor_dist, tau, dt)
+        nb = neighbours(positions, i, neighbor_dist, max_neighbors)
+        soft += agent_lines(
+            p,
+            v,
+            r,
+            [
+                (
+                    tuple(map(float, positions[j])),
+                    tuple(map(float, velocities[j])),
+                    float(radii[j]),
+                    False,
+                )
+                for j in nb
+            ],
+            tau,
+            dt,
+        )
+        out.append(solve(hard + soft, len(hard), max_speed, tuple(map(float, preferred[i]))))
+    return out
