@@ -39,3 +39,33 @@ def preferred_velocity(
     # Vp/d for d >= Ka, Vp/Ka inside the slowdown disc (covers d == 0 without dividing).
     gain = np.where(d > ka, vp / np.where(d > ka, d, 1.0), vp / ka)
     return delta * gain[:, None]
+
+
+V_PREF_PERTURBATION = 0.01  # m/s, the largest symmetry-breaking perturbation (mean 5 mm/s)
+
+
+def perturb_preferred(
+    preferred: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    vp: float,
+    magnitude: float = V_PREF_PERTURBATION,
+) -> np.ndarray:
+    """v_pref plus a small random vector, as RVO2's examples do to break the livelock of exactly
+    symmetric situations (two robots head-on, a swap across a ring): per robot a uniform angle
+    and a magnitude uniform in [0, magnitude] m/s, scaled by min(1, |v_pref| / vp) so that it
+    fades out as a robot reaches its goal (no jitter at rest).
+
+    preferred (n, 2) m/s; rng: a seeded Generator (2 n draws per call, whatever the values,
+    so a run is deterministic for a seed); vp: the preferred speed Vp, m/s. Returns (n, 2).
+    """
+    pref = np.asarray(preferred, dtype=np.float64)
+    if pref.ndim != 2 or pref.shape[1] != 2:
+        raise ValueError(f"preferred must be (n, 2), got {pref.shape}")
+    if not (vp > 0 and magnitude >= 0):
+        raise ValueError(f"need vp > 0 and magnitude >= 0 (got vp={vp}, magnitude={magnitude})")
+    draws = rng.random((pref.shape[0], 2))
+    angle = 2.0 * np.pi * draws[:, 0]
+    speed = np.hypot(pref[:, 0], pref[:, 1])
+    size = magnitude * draws[:, 1] * np.minimum(1.0, speed / vp)
+    return pref + size[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])

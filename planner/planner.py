@@ -13,9 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.assign import assign_goals
-from planner.control import check_gain, preferred_velocity
+from planner.control import V_PREF_PERTURBATION, check_gain, perturb_preferred, preferred_velocity
 from planner.goals import Goals, generate_goals
 from planner.nhorca import nh_orca
+from planner.obstacles import MovingObstacles, ObstacleSet, as_obstacle_set
 from planner.patterns import Pattern
 from planner.robot import RobotType
 from planner.showrun import CONVERGED_DISTANCE
@@ -56,14 +57,27 @@ class Planner:
         robot: the robot type (Table I).
         seed: seeds goal generation (deterministic for a seed).
         ids: (n,) robot ids in pose order; defaults to 0..n-1 on the first step.
+        obstacles: static obstacles ((k, 2) CCW vertex arrays or an ObstacleSet) NH-ORCA avoids.
+        v_pref_perturbation: m/s, the largest random perturbation of v_pref that breaks the
+            livelock of exactly symmetric situations (planner.control.perturb_preferred;
+            seeded by ``seed``, so a run is deterministic); 0 switches it off.
     """
 
     def __init__(
-        self, robot: RobotType, *, seed: int = 0, ids: Sequence[int] | None = None
+        self,
+        robot: RobotType,
+        *,
+        seed: int = 0,
+        ids: Sequence[int] | None = None,
+        obstacles: ObstacleSet | Sequence[np.ndarray] = (),
+        v_pref_perturbation: float = V_PREF_PERTURBATION,
     ) -> None:
         check_gain(robot.preferred_speed, robot.slowdown_distance, robot.control_period)
         self.robot = robot
         self.seed = seed
+        self.obstacles = as_obstacle_set(obstacles)
+        self.v_pref_perturbation = float(v_pref_perturbation)
+        self._rng = np.random.default_rng((seed, 0x5EED))  # its own stream, not the goals' one
         self.ids = None if ids is None else np.asarray(ids, dtype=np.int64)
         self.patterns: tuple[Pattern, ...] = ()
         self.goals: Goals | None = None
@@ -89,7 +103,13 @@ class Planner:
         self.stopped = True
 
     def step(
-        self, poses: np.ndarray, stamp: float, *, active: np.ndarray | None = None
+        self,
+        poses: np.ndarray,
+        stamp: float,
+        *,
+        active: np.ndarray | None = None,
+        moving: MovingObstacles | tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        obstacles: ObstacleSet | Sequence[np.ndarray] | None = None,
     ) -> Commands:
         """One control tick.
 
@@ -98,6 +118,9 @@ class Planner:
             stamp: time of the poses, s.
             active: (n,) bool, False for robots the planner cannot control (failed, lost):
                 they get no goal, v = w = 0, and the others avoid them as static obstacles.
+            moving: discs that do not react (people, carts, unidentified robots): positions
+                (k, 2) m, velocities (k, 2) m/s, radii (k,) m; every robot avoids them alone.
+            obstacles: static obstacles for this tick instead of the planner's own.
         """
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         n = poses.shape[0]
@@ -143,14 +166,25 @@ class Planner:
         w = np.zeros(n)
         holonomic = np.zeros((n, 2))
         eps = np.zeros(n)
+        # Commands.preferred keeps eq. 5; NH-ORCA gets it perturbed (symmetry breaking).
+        perturbed = preferred
+        if self.v_pref_perturbation > 0.0:
+            perturbed = perturb_preferred(
+                preferred,
+                self._rng,
+                vp=self.robot.preferred_speed,
+                magnitude=self.v_pref_perturbation,
+            )
         if known.any():
             result = nh_orca(
                 poses[known],
                 self.velocities[known],
-                preferred[known],
+                perturbed[known],
                 self.robot,
                 dt=self.robot.control_period,
                 static=~active[known],
+                obstacles=self.obstacles if obstacles is None else obstacles,
+                moving=moving,
             )
             v[known] = result.v
             w[known] = result.w

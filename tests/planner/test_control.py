@@ -61,3 +61,29 @@ def test_gain_condition_means_no_overshoot():
 def test_shape_errors():
     with pytest.raises(ValueError):
         preferred_velocity(np.zeros((2, 2)), np.zeros((3, 2)), vp=VP, ka=KA)
+
+
+def test_perturb_preferred():
+    from planner.control import V_PREF_PERTURBATION, perturb_preferred
+
+    pref = np.array([[VP, 0.0], [0.0, 0.5 * VP], [0.0, 0.0], [3.0 * VP, 0.0]] * 500)
+    out = perturb_preferred(pref, np.random.default_rng(1), vp=VP)
+    delta = np.hypot(*(out - pref).T).reshape(-1, 4)
+    # uniform magnitude up to V_PREF_PERTURBATION at full speed, half at half speed, none at rest
+    assert (
+        delta[:, 0].max() <= V_PREF_PERTURBATION and delta[:, 0].max() > 0.95 * V_PREF_PERTURBATION
+    )
+    assert np.mean(delta[:, 0]) == pytest.approx(0.5 * V_PREF_PERTURBATION, rel=0.1)
+    assert delta[:, 1].max() <= 0.5 * V_PREF_PERTURBATION + 1e-15
+    assert np.all(delta[:, 2] == 0.0) and delta[:, 3].max() <= V_PREF_PERTURBATION
+    angle = np.arctan2(*(out - pref)[::4][:, ::-1].T)
+    assert np.histogram(angle, bins=4, range=(-np.pi, np.pi))[0].min() > 90  # any direction
+    # deterministic for a seed, 2 n draws per call whatever the values
+    again = perturb_preferred(pref, np.random.default_rng(1), vp=VP)
+    np.testing.assert_array_equal(out, again)
+    rng = np.random.default_rng(1)
+    perturb_preferred(np.zeros((2000, 2)), rng, vp=VP)
+    np.testing.assert_array_equal(rng.random(3), np.random.default_rng(1).random(4003)[4000:])
+    np.testing.assert_array_equal(perturb_preferred(pref, rng, vp=VP, magnitude=0.0), pref)
+    with pytest.raises(ValueError):
+        perturb_preferred(pref, rng, vp=0.0)
