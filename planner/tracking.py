@@ -252,12 +252,50 @@ def _convex_inside(eps: float, robot: RobotLike, vertices: int, samples: int = 3
     return poly * min(1.0, ratio) * (1.0 - 1e-4)
 
 
-@lru_cache(maxsize=16)
-def _table(robot_key: tuple, vertices: int) -> tuple[np.ndarray, np.ndarray]:
+def _compute_table(robot_key: tuple, vertices: int) -> tuple[np.ndarray, np.ndarray]:
     robot = _KeyRobot(*robot_key)
     grid = np.linspace(0.0, robot.max_tracking_error, EPS_GRID_SIZE)
     polys = np.stack([_convex_inside(float(e), robot, vertices) for e in grid[1:]])
     return grid[1:], polys
+
+
+def _table_file(robot_key: tuple, vertices: int):
+    """Where the table of a robot type is kept between runs (beside the compiled kernels'
+    cache, in this package's __pycache__): named by a hash of the robot key, the vertex count,
+    the grid size and this module's source, so any change recomputes it."""
+    import hashlib
+    from pathlib import Path
+
+    here = Path(__file__)
+    digest = hashlib.sha256(
+        repr((robot_key, vertices, EPS_GRID_SIZE)).encode() + here.read_bytes()
+    ).hexdigest()[:20]
+    return here.parent / "__pycache__" / f"ahv_table_{digest}.npy"
+
+
+@lru_cache(maxsize=16)
+def _table(robot_key: tuple, vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """(grid, polygons), computed once per robot type (seconds: hundreds of convex hulls and
+    containment checks) and kept on disk; an unreadable or unwritable cache only costs time."""
+    try:
+        path = _table_file(robot_key, vertices)
+        data = np.load(path)
+        if data.shape == (EPS_GRID_SIZE - 1, vertices * 2 + 1):
+            return data[:, 0].copy(), data[:, 1:].reshape(-1, vertices, 2).copy()
+    except (OSError, ValueError):
+        pass
+    grid, polys = _compute_table(robot_key, vertices)
+    try:
+        import os
+        import tempfile
+
+        path.parent.mkdir(exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npy", delete=False) as f:
+            np.save(f, np.column_stack([grid, polys.reshape(grid.size, -1)]))
+        os.replace(f.name, path)  # atomic: parallel test workers may write it at once
+    except OSError:
+        pass
+    return grid, polys
 
 
 class _KeyRobot:

@@ -150,11 +150,12 @@ def crowd_row(n: int, ticks: int, robot=None) -> dict[str, Any]:
 
 
 _FIRST_CALL = """
-import time
+import json, time
 t0 = time.perf_counter()
 import numpy as np
 from planner.nhorca import nh_orca
 from planner.orca import orca_velocities
+from planner.tracking import polygon_table
 from swarmstage.config import load_robot_type
 t1 = time.perf_counter()
 robot = load_robot_type("epuck")
@@ -163,15 +164,22 @@ pref = np.array([[0.1, 0.0], [-0.1, 0.0]])
 box = [np.array([[0.1, 0.2], [0.2, 0.2], [0.2, 0.3], [0.1, 0.3]])]
 orca_velocities(poses[:, :2], np.zeros((2, 2)), pref, np.full(2, 0.045), max_speed=0.13,
                 tau=2.0, dt=0.1, neighbor_dist=0.7, max_neighbors=10, obstacles=box)
-nh_orca(poses, np.zeros((2, 2)), pref, robot, dt=0.1, obstacles=box)
 t2 = time.perf_counter()
-print(t1 - t0, t2 - t1)
+polygon_table(robot)
+t3 = time.perf_counter()
+nh_orca(poses, np.zeros((2, 2)), pref, robot, dt=0.1, obstacles=box)
+t4 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "orca_first_call_s": t2 - t1,
+                  "ahv_table_s": t3 - t2, "nh_orca_first_call_s": t4 - t3}))
 """
 
 
 def first_call_seconds(cache_dir: str | None) -> dict[str, float]:
-    """A fresh interpreter's import and first ORCA + NH-ORCA call (with an obstacle), s:
-    with an empty numba cache directory (cache_dir: compiles everything) or the usual one."""
+    """A fresh interpreter's import, first ORCA call (with an obstacle), the P_AHV table and
+    the first NH-ORCA call, s: with an empty numba cache directory (cache_dir: every kernel
+    compiles) or the usual cache (None: kernels and table load from disk)."""
+    import json
+
     env = dict(os.environ)
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
@@ -183,8 +191,7 @@ def first_call_seconds(cache_dir: str | None) -> dict[str, float]:
         check=True,
         cwd=os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
     )
-    imp, call = (float(x) for x in out.stdout.split())
-    return {"import_s": imp, "first_call_s": call}
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def run(quick: bool) -> dict[str, Any]:

@@ -247,3 +247,31 @@ def test_polygon_for_any_eps_is_inside(epuck):
         speed = np.hypot(pts[:, 0], pts[:, 1])
         theta = np.arctan2(pts[:, 1], pts[:, 0])
         assert np.all(speed <= max_trackable_speed(theta, e, epuck) + 1e-12)
+
+
+def test_polygon_table_kept_on_disk(epuck, tmp_path, monkeypatch):
+    """The P_AHV table is computed once and then read back bit for bit; a damaged file is
+    recomputed; the compiled kernel's table (unit edge directions, lengths) matches it."""
+    from planner import tracking as T
+
+    key = T._key(epuck)
+    path = tmp_path / "table.npy"
+    monkeypatch.setattr(T, "_table_file", lambda *_: path)
+    T._table.cache_clear()
+    try:
+        grid, polys = T._table(key, 16)
+        assert path.exists()
+        T._table.cache_clear()
+        grid2, polys2 = T._table(key, 16)
+        np.testing.assert_array_equal(grid2, grid)
+        np.testing.assert_array_equal(polys2, polys)
+        path.write_bytes(b"not a table")
+        T._table.cache_clear()
+        np.testing.assert_array_equal(T._table(key, 16)[1], polys)
+    finally:
+        T._table.cache_clear()
+    table = T.polygon_table(epuck)
+    e = np.roll(table.vertices, -1, axis=1) - table.vertices
+    np.testing.assert_allclose(table.edge_len, np.hypot(e[..., 0], e[..., 1]), atol=1e-15)
+    ok = table.edge_len > 0
+    np.testing.assert_allclose(table.edge_dir[ok], e[ok] / table.edge_len[ok][:, None], atol=1e-15)
