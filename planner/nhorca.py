@@ -185,3 +185,33 @@ def bench_scene(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarr
     ang2 = rng.uniform(-np.pi, np.pi, n)
     pref = 0.12 * np.stack([np.cos(ang2), np.sin(ang2)], axis=1)
     return np.column_stack([pos, heading]), vel, pref
+
+
+def warm_up(robot: RobotLike) -> float:
+    """Load (or, on a fresh install, compile) the avoidance kernels and the robot type's P_AHV
+    table now rather than on the first control tick: one NH-ORCA and one ORCA call on two
+    robots, an obstacle and a moving disc. Returns the seconds it took (ms once warm)."""
+    import time
+
+    from planner.orca import orca_velocities
+
+    t0 = time.perf_counter()
+    poses = np.array([[0.0, 0.0, 0.0], [0.3, 0.0, np.pi]])
+    pref = np.array([[0.1, 0.0], [-0.1, 0.0]])
+    box = [np.array([[0.1, 0.2], [0.2, 0.2], [0.2, 0.3], [0.1, 0.3]])]
+    disc = (np.array([[0.0, -0.3]]), np.array([[0.0, 0.1]]), np.array([0.05]))
+    nh_orca(poses, np.zeros((2, 2)), pref, robot, dt=0.1, obstacles=box, moving=disc)
+    orca_velocities(
+        poses[:, :2],
+        np.zeros((2, 2)),
+        pref,
+        np.full(2, float(robot.radius)),
+        max_speed=float(robot.linear_speed_limit),
+        tau=float(robot.time_horizon),
+        dt=0.1,
+        neighbor_dist=float(robot.neighbor_dist),
+        max_neighbors=int(robot.max_neighbors),
+        obstacles=box,
+        moving=disc,
+    )
+    return time.perf_counter() - t0

@@ -15,7 +15,7 @@ import numpy as np
 from planner.assign import assign_goals
 from planner.control import V_PREF_PERTURBATION, check_gain, perturb_preferred, preferred_velocity
 from planner.goals import Goals, generate_goals
-from planner.nhorca import nh_orca
+from planner.nhorca import nh_orca, warm_up
 from planner.obstacles import MovingObstacles, ObstacleSet, as_obstacle_set
 from planner.patterns import Pattern
 from planner.robot import RobotType
@@ -78,6 +78,7 @@ class Planner:
         self.obstacles = as_obstacle_set(obstacles)
         self.v_pref_perturbation = float(v_pref_perturbation)
         self._rng = np.random.default_rng((seed, 0x5EED))  # its own stream, not the goals' one
+        warm_up(robot)  # compiled avoidance kernels and P_AHV now, not on the first tick
         self.ids = None if ids is None else np.asarray(ids, dtype=np.int64)
         self.patterns: tuple[Pattern, ...] = ()
         self.goals: Goals | None = None
