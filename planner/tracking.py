@@ -1,4 +1,5 @@
-"""Tracking a holonomic velocity with a differential-drive robot (NH-ORCA, DESIGN 3.4).
+"""Tracking a holonomic velocity with a differential-drive robot (NH-ORCA, docs/architecture.md
+section 3).
 
 Model. The robot starts at the origin heading along +x; the holonomic reference moves at
 constant v_H = |v_H| e_theta, theta in (-pi, pi] the angle from the heading to v_H. The robot
