@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.assign import assign_goals
+from planner.assign import WarmAssignment
 from planner.control import check_gain, preferred_velocity
 from planner.goals import Goals, generate_goals
 from planner.nhorca import nh_orca
@@ -71,6 +71,7 @@ class Planner:
         self.velocities: np.ndarray | None = None  # (n, 2) last holonomic velocities
         self.assignment: np.ndarray | None = None  # (n,) goal per robot, -1 none
         self.reassignments = 0  # goal changes of robots between consecutive ticks
+        self.assigner = WarmAssignment()  # eq. 4 every tick, warm-started from the last one
         self.stopped = False
         self._goals_for: tuple[int, ...] | None = None  # active set the goals were made for
 
@@ -119,7 +120,7 @@ class Planner:
             self._ensure_goals(positions, active)
             assert self.goals is not None
             act = np.flatnonzero(active)
-            sel = assign_goals(positions[act], self.goals.positions)
+            sel = self.assigner.solve(positions[act], self.goals.positions)
             goal_index[act] = sel
             goal_pos[act] = self.goals.positions[sel]
             leds[act] = self.goals.colors[sel][:, None, None, :]
