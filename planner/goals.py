@@ -21,6 +21,14 @@
 Capacity: when the spacing would fall below ``min_spacing`` (robot diameter + 2 eps_max) --
 nominally by the split, or in fact between two generated goals -- :class:`CapacityError` names
 the pattern and says how many robots fit.
+
+Bands (:func:`fit_lines`, used by shows): a line holds L / s goals, so a show scaled up by
+sqrt(N / drawn) crowds its lines (length ~ sqrt N) long before its filled patterns (area ~ N).
+When a step's lines would hold their goals closer than ``min_spacing``, every line of the step
+is drawn as a band of k parallel rows instead: the line thickened to k HEX s (flat ends, round
+joins) and filled like any other pattern, s the step's common spacing with the lines counting
+k L / s goals. k is the fewest rows whose nominal spacing is at least BAND_MARGIN min_spacing
+and whose generated goals keep min_spacing.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
+import numba
 import numpy as np
 import shapely
 from scipy.spatial import cKDTree
@@ -53,6 +62,12 @@ _TOLERANCE = 1e-3  # stop when the largest move is below this fraction of the sp
 _CANDIDATES = 8  # best-candidate sampling of the start positions
 _RELAX = 1.6  # over-relaxation of the Lloyd steps before the polish
 _SIGMA = 0.1  # density decay length outside the pattern, fraction of the spacing
+_LATTICE_GOALS = 200  # from this many goals on, Lloyd starts from a hexagonal lattice
+_LATTICE_ITERATIONS = 12  # Lloyd steps from the lattice start
+_LATTICE_INSET = 0.1  # the lattice start fills the pattern eroded by this fraction of s
+_HOLE_COVER = 0.9  # a hole: a pattern point this far from every goal, in units of sqrt(A / n)
+_HOLE_ROUNDS = 3  # rounds of moving goals into holes (sharp tips), each followed by ...
+_HOLE_ITERATIONS = 6  # ... this many Lloyd steps
 
 
 class CapacityError(ValueError):
@@ -96,6 +111,11 @@ def goal_spacing(patterns: Sequence[Pattern], n: int) -> float:
         return math.nan
     area = sum(p.area for p in patterns if not p.is_line)
     length = sum(p.length for p in patterns if p.is_line)
+    return _common_spacing(area, length, n)
+
+
+def _common_spacing(area: float, length: float, n: int) -> float:
+    """s solving area + HEX s length = n HEX s^2 (module docstring)."""
     return (HEX * length + math.sqrt((HEX * length) ** 2 + 4 * HEX * n * area)) / (2 * HEX * n)
 
 
@@ -168,6 +188,70 @@ def check_capacity(patterns: Sequence[Pattern], n: int, min_spacing: float) -> n
                 patterns, n, worst, int(counts[worst]), spacing[worst], min_spacing, fit
             )
     return counts
+
+
+BAND_MARGIN = 1.3  # a band's nominal spacing over min_spacing (Lloyd's d_min is ~0.8 of it)
+_BAND_TRIES = 4  # row counts tried above the nominal one
+
+
+def band_rows(patterns: Sequence[Pattern], n: int, min_spacing: float) -> int:
+    """Rows per line for n goals (module docstring, Bands): 1 while the nominal split keeps
+    every line's spacing >= min_spacing, else the fewest k >= 2 whose common spacing is at
+    least BAND_MARGIN min_spacing."""
+    patterns = tuple(patterns)
+    if min_spacing <= 0 or n <= 0 or not any(p.is_line for p in patterns):
+        return 1
+    counts = split_counts(patterns, n)
+    spacing = pattern_spacings(patterns, counts)
+    if all(sp >= min_spacing - 1e-12 for p, sp in zip(patterns, spacing, strict=True) if p.is_line):
+        return 1
+    area = sum(p.area for p in patterns if not p.is_line)
+    length = sum(p.length for p in patterns if p.is_line)
+    k = 2
+    while _common_spacing(area, k * length, n) < BAND_MARGIN * min_spacing and k < n:
+        k += 1
+    return k
+
+
+def thicken_lines(patterns: Sequence[Pattern], n: int, rows: int) -> tuple[Pattern, ...]:
+    """The patterns with every line drawn as a band of ``rows`` rows at the common spacing of
+    n goals (width rows HEX s); unchanged for rows <= 1."""
+    patterns = tuple(patterns)
+    if rows <= 1 or not any(p.is_line for p in patterns):
+        return patterns
+    area = sum(p.area for p in patterns if not p.is_line)
+    length = sum(p.length for p in patterns if p.is_line)
+    width = rows * HEX * _common_spacing(area, rows * length, n)
+    return tuple(p.thickened(width) if p.is_line else p for p in patterns)
+
+
+def fit_lines(
+    patterns: Sequence[Pattern],
+    n: int,
+    min_spacing: float,
+    *,
+    seed: int = 0,
+    check: bool = True,
+) -> tuple[Pattern, ...]:
+    """The step's patterns for n robots, lines that cannot hold their goals at min_spacing
+    drawn as bands (module docstring, Bands). With ``check`` the bands start at
+    :func:`band_rows` and widen, up to _BAND_TRIES rows more, until the generated goals (seed)
+    keep min_spacing; without it the nominal row count is taken."""
+    patterns = tuple(patterns)
+    rows = band_rows(patterns, n, min_spacing)
+    if rows <= 1:
+        return patterns
+    banded = thicken_lines(patterns, n, rows)
+    if not check:
+        return banded
+    for extra in range(_BAND_TRIES + 1):
+        banded = thicken_lines(patterns, n, rows + extra)
+        try:
+            generate_goals(banded, n, seed=seed, min_spacing=min_spacing)
+        except CapacityError:
+            continue
+        return banded
+    return thicken_lines(patterns, n, rows)
 
 
 def generate_goals(
@@ -318,6 +402,19 @@ def _lloyd(p: Pattern, count: int, rng: np.random.Generator) -> np.ndarray:
     if count == 1:
         # one goal: the weighted centroid is the exact optimum
         return _snap_inside(p, (weight @ pts / weight.sum()).reshape(1, 2), 0.02 * s)
+    if count >= _LATTICE_GOALS:
+        # many goals: a hexagonal lattice of the nominal spacing is a centroidal Voronoi
+        # tessellation already, away from the border; a few Lloyd steps settle the border
+        gen = _lattice_start(geom, count, s, pts[inside], rng)
+        gen = _iterate(gen, pts, weight, _LATTICE_ITERATIONS, _TOLERANCE * s, _RELAX)
+        edge = shapely.get_coordinates(shapely.segmentize(geom.boundary, 0.25 * h))
+        spots = np.vstack([pts[inside], edge])
+        for _ in range(_HOLE_ROUNDS):
+            moved = _fill_holes(gen, spots, _HOLE_COVER * math.sqrt(area / count), s)
+            if not moved:
+                break
+            gen = _iterate(gen, pts, weight, _HOLE_ITERATIONS, _TOLERANCE * s, _RELAX)
+        return _snap_inside(p, gen, 0.02 * s)
     # Lloyd ends in a local minimum that depends on the start; for few goals try a few seeded
     # starts and keep the one whose closest two goals are farthest apart.
     starts = int(np.clip(_MULTISTART_GOALS // count, 1, _MAX_STARTS))
@@ -349,21 +446,167 @@ def _iterate(
     """Lloyd steps: each generator (n, 2) towards the weighted centroid of its Voronoi cell,
     the cells evaluated on the quadrature points pts (k, 2) with weights (k,). ``relax`` > 1
     over-relaxes (x + relax (c - x)), which reaches the same fixed points in fewer steps."""
-    count = len(gen)
-    wx, wy = weight * pts[:, 0], weight * pts[:, 1]
+    gen = np.ascontiguousarray(gen, dtype=np.float64).copy()
+    px = np.ascontiguousarray(pts[:, 0])
+    py = np.ascontiguousarray(pts[:, 1])
+    w = np.ascontiguousarray(weight, dtype=np.float64)
     for _ in range(iterations):
-        _, cell = cKDTree(gen).query(pts, k=1)
-        mass = np.bincount(cell, weight, minlength=count)
-        cx = np.bincount(cell, wx, minlength=count)
-        cy = np.bincount(cell, wy, minlength=count)
-        has = mass > 0
-        step = np.zeros_like(gen)
-        step[has, 0] = cx[has] / mass[has] - gen[has, 0]
-        step[has, 1] = cy[has] / mass[has] - gen[has, 1]
-        gen = gen + relax * step
-        if float(np.max(np.hypot(step[:, 0], step[:, 1]))) < tolerance:
+        if _lloyd_step(gen, px, py, w, relax) < tolerance:
             break
     return gen
+
+
+@numba.njit(cache=True)
+def _lloyd_step(gen, px, py, w, relax):
+    """One Lloyd step in place; returns the largest move before over-relaxation, m.
+
+    The nearest generator of every quadrature point comes from a bucket grid of the
+    generators (cells about one spacing wide), searched in square rings around the point's
+    cell until no farther ring can hold a nearer generator: exact, and much cheaper than a
+    k-d tree query for points that lie on a regular grid."""
+    n = gen.shape[0]
+    k = px.shape[0]
+    x0 = min(gen[:, 0].min(), px.min())
+    y0 = min(gen[:, 1].min(), py.min())
+    x1 = max(gen[:, 0].max(), px.max())
+    y1 = max(gen[:, 1].max(), py.max())
+    cell = max(np.sqrt((x1 - x0) * (y1 - y0) / n), 1e-12)
+    nx = int((x1 - x0) / cell) + 1
+    ny = int((y1 - y0) / cell) + 1
+    # counting sort of the generators into cells
+    start = np.zeros(nx * ny + 1, np.int64)
+    gcell = np.empty(n, np.int64)
+    for i in range(n):
+        c = int((gen[i, 1] - y0) / cell) * nx + int((gen[i, 0] - x0) / cell)
+        gcell[i] = c
+        start[c + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(n, np.int64)
+    for i in range(n):
+        items[fill[gcell[i]]] = i
+        fill[gcell[i]] += 1
+    mass = np.zeros(n)
+    sx = np.zeros(n)
+    sy = np.zeros(n)
+    for q in range(k):
+        qx, qy = px[q], py[q]
+        cx = int((qx - x0) / cell)
+        cy = int((qy - y0) / cell)
+        best = np.inf
+        arg = -1
+        ring = 0
+        while True:
+            for yy in range(cy - ring, cy + ring + 1):
+                if yy < 0 or yy >= ny:
+                    continue
+                edge = yy == cy - ring or yy == cy + ring
+                step = 1 if edge else 2 * ring
+                xx = cx - ring
+                while xx <= cx + ring:
+                    if 0 <= xx < nx:
+                        c = yy * nx + xx
+                        for t in range(start[c], start[c + 1]):
+                            i = items[t]
+                            dx = gen[i, 0] - qx
+                            dy = gen[i, 1] - qy
+                            d2 = dx * dx + dy * dy
+                            if d2 < best:
+                                best = d2
+                                arg = i
+                    if step == 0:
+                        break
+                    xx += step
+            # every cell of the next ring is at least ring * cell away
+            if arg >= 0 and best <= (ring * cell) ** 2:
+                break
+            if ring > nx + ny:
+                break
+            ring += 1
+        mass[arg] += w[q]
+        sx[arg] += w[q] * qx
+        sy[arg] += w[q] * qy
+    largest = 0.0
+    for i in range(n):
+        if mass[i] > 0:
+            dx = sx[i] / mass[i] - gen[i, 0]
+            dy = sy[i] / mass[i] - gen[i, 1]
+            move = np.sqrt(dx * dx + dy * dy)
+            if move > largest:
+                largest = move
+            gen[i, 0] += relax * dx
+            gen[i, 1] += relax * dy
+    return largest
+
+
+def _lattice_start(
+    geom, count: int, spacing: float, candidates: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    """(count, 2) points of a hexagonal lattice (seeded offset and rotation) inside geom eroded
+    by _LATTICE_INSET spacings, the lattice spacing tuned so that about count points fall
+    inside; the last few are added at the candidates (k, 2) farthest from the others, or the
+    closest of the closest pairs removed."""
+    x0, y0, x1, y1 = geom.bounds
+    centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+    half = 0.5 * math.hypot(x1 - x0, y1 - y0)
+    offset = rng.uniform(0.0, 1.0, 2)
+    angle = rng.uniform(0.0, math.pi / 3)
+    rot = np.array([[math.cos(angle), math.sin(angle)], [-math.sin(angle), math.cos(angle)]])
+
+    def inside(s: float) -> np.ndarray:
+        m = int(half / (HEX * s)) + 2
+        i, j = np.meshgrid(np.arange(-m, m + 1) + offset[0], np.arange(-m, m + 1) + offset[1])
+        i, j = i.ravel(), j.ravel()
+        q = np.column_stack([s * (i + 0.5 * j), s * HEX * j]) @ rot + centre
+        inner = geom.buffer(-_LATTICE_INSET * s)
+        if inner.is_empty:
+            inner = geom
+        shapely.prepare(inner)
+        return q[shapely.contains_xy(inner, q[:, 0], q[:, 1])]
+
+    s = spacing
+    best = inside(s)
+    for _ in range(8):  # the count inside goes as 1 / s^2
+        if len(best) == count:
+            break
+        q = inside(s * math.sqrt(max(len(best), 1) / count))
+        s *= math.sqrt(max(len(best), 1) / count)
+        if abs(len(q) - count) <= abs(len(best) - count):
+            best = q
+    gen = best
+    if len(gen) > count:
+        for _ in range(len(gen) - count):
+            d, idx = cKDTree(gen).query(gen, k=2)
+            gen = np.delete(gen, int(np.argmin(d[:, 1])), axis=0)
+    elif len(gen) < count:
+        gap = cKDTree(gen).query(candidates)[0] if len(gen) else np.full(len(candidates), np.inf)
+        extra = []
+        for _ in range(count - len(gen)):
+            far = int(np.argmax(gap))
+            extra.append(candidates[far])
+            gap = np.minimum(gap, np.hypot(*(candidates - candidates[far]).T))
+        gen = np.vstack([gen, np.array(extra)]) if len(gen) else np.array(extra)
+    return gen
+
+
+def _fill_holes(gen: np.ndarray, spots: np.ndarray, radius: float, spacing: float) -> int:
+    """Move goals into the holes of a tessellation, in place: the spots (k, 2) of the pattern
+    farther than radius from every goal (the lattice start leaves them in sharp tips, which
+    Lloyd steps do not fill) each get the goal of the currently closest pair, at most one per
+    spacing. Returns how many goals moved."""
+    d = cKDTree(gen).query(spots)[0]
+    order = np.argsort(-d)
+    picks: list[int] = []
+    for q in order:
+        if d[q] <= radius:
+            break
+        if all(np.hypot(*(spots[q] - spots[r])) > spacing for r in picks):
+            picks.append(int(q))
+    for q in picks:
+        dist, idx = cKDTree(gen).query(gen, k=2)
+        gen[int(np.argmin(dist[:, 1]))] = spots[q]
+    return len(picks)
 
 
 def _best_candidate(candidates: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:

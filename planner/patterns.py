@@ -109,6 +109,16 @@ class Pattern:
         shapely.prepare(self.geometry)
         return shapely.dwithin(self.geometry, shapely.points(pts), tol)
 
+    def thickened(self, width: float) -> Pattern:
+        """A line pattern drawn as a band: the line buffered to ``width`` m (flat ends, round
+        joins), a filled pattern of the same kind and colour. See planner.goals.fit_lines."""
+        if not self.is_line:
+            raise PatternError(f"only a line pattern can be thickened, not a filled {self.kind}")
+        if not width > 0:
+            raise PatternError(f"band width must be > 0, got {width}")
+        geom = self.geometry.buffer(0.5 * width, cap_style="flat", join_style="round")
+        return Pattern(self.kind, shapely.normalize(geom), self.color)
+
     def scaled(self, factor: float) -> Pattern:
         """The pattern scaled by ``factor`` about the arena origin."""
         geom = affinity.scale(self.geometry, factor, factor, origin=(0.0, 0.0))

@@ -31,15 +31,18 @@ class Step:
 @dataclass(frozen=True)
 class Show:
     """A named sequence of steps, drawn for ``robots`` robots (built-in shows scale with
-    sqrt(N / robots), see swarmstage.shows)."""
+    sqrt(N / robots), see swarmstage.shows). ``bands``: lines too crowded for the robots are
+    drawn as bands (planner.goals.fit_lines) rather than refused."""
 
     name: str
     robots: int
     steps: tuple[Step, ...]
+    bands: bool = True
 
     def scaled(self, factor: float) -> Show:
         """Every pattern scaled by ``factor`` about the arena origin."""
-        return Show(self.name, self.robots, tuple(s.scaled(factor) for s in self.steps))
+        steps = tuple(s.scaled(factor) for s in self.steps)
+        return Show(self.name, self.robots, steps, self.bands)
 
 
 def validate_step(step: Step, arena_half_extent: np.ndarray) -> None:

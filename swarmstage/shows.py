@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from planner import patterns as P
-from planner.goals import CapacityError, generate_goals
+from planner.goals import CapacityError, fit_lines, generate_goals
 from planner.patterns import Pattern, PatternError
 from planner.robot import RobotType
 from planner.show import Show, Step, validate_step
@@ -182,6 +182,14 @@ def prepare_show(
     scale = scale_for(n, show.robots)
     show = show.scaled(scale)
     arena = arena.scaled(scale)
+    spacing = (robot or load_robot_type("epuck")).min_goal_spacing
+    if show.bands:
+        # lines too crowded for n robots become bands (planner.goals.fit_lines)
+        steps = tuple(
+            Step(s.name, s.hold, fit_lines(s.patterns, n, spacing, check=check_goals))
+            for s in show.steps
+        )
+        show = Show(show.name, show.robots, steps, show.bands)
     for i, step in enumerate(show.steps):
         try:
             validate_step(step, arena.half_extent)
@@ -193,7 +201,6 @@ def prepare_show(
                 f"{e.reason} (scaled by {scale:.3f} for {n} robots)" if scale != 1 else e.reason
             ) from None
     if check_goals:
-        spacing = (robot or load_robot_type("epuck")).min_goal_spacing
         for i, step in enumerate(show.steps):
             try:
                 generate_goals(step.patterns, n, seed=0, min_spacing=spacing)
@@ -207,16 +214,21 @@ def prepare_show(
 
 def parse_show(data: dict[str, Any], where: Where, base_dir: Path) -> Show:
     """Build an unscaled Show from a parsed show file (``base_dir`` resolves asset files)."""
-    check_keys(data, where, {"name", "robots", "step", "description"}, {"name", "robots", "step"})
+    check_keys(
+        data, where, {"name", "robots", "step", "description", "bands"}, {"name", "robots", "step"}
+    )
     name = string(data["name"], where / "name")
     robots = integer(data["robots"], where / "robots", minimum=1)
+    bands = data.get("bands", True)
+    if not isinstance(bands, bool):
+        raise (where / "bands").error(f"must be true or false, got {bands!r}")
     if "description" in data:
         string(data["description"], where / "description")
     items = data["step"]
     if not isinstance(items, list) or not items:
         raise (where / "step").error("must be a non-empty array of [[step]] tables")
     steps = tuple(parse_step(item, where / "step" / i, base_dir) for i, item in enumerate(items))
-    return Show(name, robots, steps)
+    return Show(name, robots, steps, bands)
 
 
 def parse_step(data: Any, where: Where, base_dir: Path) -> Step:
