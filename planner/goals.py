@@ -62,7 +62,7 @@ _TOLERANCE = 1e-3  # stop when the largest move is below this fraction of the sp
 _CANDIDATES = 8  # best-candidate sampling of the start positions
 _RELAX = 1.6  # over-relaxation of the Lloyd steps before the polish
 _SIGMA = 0.1  # density decay length outside the pattern, fraction of the spacing
-_LATTICE_GOALS = 200  # from this many goals on, Lloyd starts from a hexagonal lattice
+_LATTICE_GOALS = 100  # from this many goals on, Lloyd starts from a hexagonal lattice
 _LATTICE_ITERATIONS = 12  # Lloyd steps from the lattice start
 _LATTICE_INSET = 0.1  # the lattice start fills the pattern eroded by this fraction of s
 _HOLE_COVER = 0.9  # a hole: a pattern point this far from every goal, in units of sqrt(A / n)
@@ -246,12 +246,19 @@ def fit_lines(
         return banded
     for extra in range(_BAND_TRIES + 1):
         banded = thicken_lines(patterns, n, rows + extra)
-        try:
-            generate_goals(banded, n, seed=seed, min_spacing=min_spacing)
-        except CapacityError:
-            continue
-        return banded
+        if _keeps_spacing(banded, n, seed, min_spacing):
+            return banded
     return thicken_lines(patterns, n, rows)
+
+
+def _keeps_spacing(patterns: tuple[Pattern, ...], n: int, seed: int, min_spacing: float) -> bool:
+    """Whether n goals for the patterns keep min_spacing, nominally and in fact (the check of
+    generate_goals without its search for how many would fit)."""
+    counts = split_counts(patterns, n)
+    if np.any(pattern_spacings(patterns, counts) < min_spacing - 1e-12):
+        return False
+    close = _closest_pair(_generate_memo(patterns, n, seed).positions)
+    return close is None or close[2] >= min_spacing - 1e-9
 
 
 def generate_goals(
@@ -277,7 +284,7 @@ def _generate_cached(patterns: tuple[Pattern, ...], n: int, seed: int, min_spaci
             raise _too_many(
                 patterns, n, worst, int(counts[worst]), spacing[worst], min_spacing, fit
             )
-    goals = _generate(patterns, n, seed)
+    goals = _generate_memo(patterns, n, seed)
     if min_spacing > 0 and n >= 2:
         close = _closest_pair(goals.positions)
         if close is not None and close[2] < min_spacing - 1e-9:
@@ -294,6 +301,18 @@ def _generate_cached(patterns: tuple[Pattern, ...], n: int, seed: int, min_spaci
             fit = _actual_capacity(patterns, n, seed, min_spacing)
             raise _too_many(patterns, n, pi, int(counts[pi]), d, min_spacing, fit)
     return goals
+
+
+def clear_cache() -> None:
+    """Forget every memoised goal set (benchmarks and determinism tests recompute)."""
+    _generate_cached.cache_clear()
+    _generate_memo.cache_clear()
+
+
+@lru_cache(maxsize=64)
+def _generate_memo(patterns: tuple[Pattern, ...], n: int, seed: int) -> Goals:
+    """_generate, memoised (its arrays are shared: callers copy)."""
+    return _generate(patterns, n, seed)
 
 
 def _generate(patterns: tuple[Pattern, ...], n: int, seed: int) -> Goals:

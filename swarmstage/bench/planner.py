@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from planner.assign import assign_goals
-from planner.goals import _generate_cached, generate_goals
+from planner.goals import clear_cache, generate_goals
 from planner.nhorca import bench_scene, nh_orca
 from planner.orca import orca_velocities
 from planner.patterns import disk
@@ -49,7 +49,7 @@ def run(quick: bool) -> dict[str, Any]:
 
 def _uncached_goals(pattern, n: int):
     # generate_goals memoises on (patterns, n, seed, spacing): time the real work
-    _generate_cached.cache_clear()
+    clear_cache()
     return generate_goals([pattern], n, seed=0)
 
 

@@ -15,7 +15,7 @@ from planner import patterns as P
 from planner.goals import (
     HEX,
     CapacityError,
-    _generate_cached,
+    clear_cache,
     generate_goals,
     goal_spacing,
     minimum_counts,
@@ -125,7 +125,7 @@ def test_goals_carry_pattern_index_and_colour():
 def test_deterministic_per_seed():
     p = SHAPES["star"]
     a = generate_goals([p], 30, seed=7)
-    _generate_cached.cache_clear()  # recompute, not a cache hit
+    clear_cache()  # recompute, not a cache hit
     b = generate_goals([p], 30, seed=7)
     c = generate_goals([p], 30, seed=8)
     assert np.array_equal(a.positions, b.positions)
@@ -203,5 +203,5 @@ def test_any_shape_gets_n_goals_inside(kind, size, ratio, angle, n, seed):
     g = generate_goals([p], n, seed=seed)
     assert g.positions.shape == (n, 2)
     assert all_inside(g.positions, p)
-    _generate_cached.cache_clear()
+    clear_cache()
     assert np.array_equal(g.positions, generate_goals([p], n, seed=seed).positions)
