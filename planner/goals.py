@@ -24,11 +24,12 @@ the pattern and says how many robots fit.
 
 Bands (:func:`fit_lines`, used by shows): a line holds L / s goals, so a show scaled up by
 sqrt(N / drawn) crowds its lines (length ~ sqrt N) long before its filled patterns (area ~ N).
-When a step's lines would hold their goals closer than ``min_spacing``, every line of the step
-is drawn as a band of k parallel rows instead: the line thickened to k HEX s (flat ends, round
-joins) and filled like any other pattern, s the step's common spacing with the lines counting
-k L / s goals. k is the fewest rows whose nominal spacing is at least BAND_MARGIN min_spacing
-and whose generated goals keep min_spacing.
+When a step with lines cannot hold its robots at ``min_spacing`` (its lines crowded, or its
+filled patterns crowded because the lines cannot take their share), every line of the step is
+drawn as a band instead, a thick stroke that Lloyd fills with parallel rows: the line thickened
+to a width w (flat ends, round joins) and filled like any other pattern. w is the width at which
+the step's common spacing, the lines counting their area L w, is BAND_MARGIN min_spacing (about
+w / (HEX s) rows), widened while the generated goals do not keep min_spacing.
 """
 
 from __future__ import annotations
@@ -191,37 +192,37 @@ def check_capacity(patterns: Sequence[Pattern], n: int, min_spacing: float) -> n
 
 
 BAND_MARGIN = 1.3  # a band's nominal spacing over min_spacing (Lloyd's d_min is ~0.8 of it)
-_BAND_TRIES = 4  # row counts tried above the nominal one
+_BAND_TRIES = 4  # widenings tried, each by _BAND_WIDEN
+_BAND_WIDEN = 1.15
 
 
-def band_rows(patterns: Sequence[Pattern], n: int, min_spacing: float) -> int:
-    """Rows per line for n goals (module docstring, Bands): 1 while the nominal split keeps
-    every line's spacing >= min_spacing, else the fewest k >= 2 whose common spacing is at
-    least BAND_MARGIN min_spacing."""
+def band_width(
+    patterns: Sequence[Pattern], n: int, min_spacing: float, *, nominal: bool = True
+) -> float:
+    """The stroke width, m, of the step's lines as bands for n goals (module docstring, Bands):
+    the width w at which the step's common spacing, the lines counting their area L w, is
+    BAND_MARGIN min_spacing (at least one row, HEX s, wide). With ``nominal``: 0 (no band)
+    while the split keeps every line's spacing >= min_spacing, or without lines."""
     patterns = tuple(patterns)
     if min_spacing <= 0 or n <= 0 or not any(p.is_line for p in patterns):
-        return 1
-    counts = split_counts(patterns, n)
-    spacing = pattern_spacings(patterns, counts)
-    if all(sp >= min_spacing - 1e-12 for p, sp in zip(patterns, spacing, strict=True) if p.is_line):
-        return 1
+        return 0.0
+    if nominal:
+        counts = split_counts(patterns, n)
+        spacing = pattern_spacings(patterns, counts)
+        lines = [sp for p, sp in zip(patterns, spacing, strict=True) if p.is_line]
+        if min(lines) >= min_spacing - 1e-12:
+            return 0.0
     area = sum(p.area for p in patterns if not p.is_line)
     length = sum(p.length for p in patterns if p.is_line)
-    k = 2
-    while _common_spacing(area, k * length, n) < BAND_MARGIN * min_spacing and k < n:
-        k += 1
-    return k
+    s = BAND_MARGIN * min_spacing
+    return max(HEX * s, (n * HEX * s * s - area) / length)
 
 
-def thicken_lines(patterns: Sequence[Pattern], n: int, rows: int) -> tuple[Pattern, ...]:
-    """The patterns with every line drawn as a band of ``rows`` rows at the common spacing of
-    n goals (width rows HEX s); unchanged for rows <= 1."""
+def thicken_lines(patterns: Sequence[Pattern], width: float) -> tuple[Pattern, ...]:
+    """The patterns with every line drawn as a band ``width`` m wide; unchanged for width 0."""
     patterns = tuple(patterns)
-    if rows <= 1 or not any(p.is_line for p in patterns):
+    if width <= 0:
         return patterns
-    area = sum(p.area for p in patterns if not p.is_line)
-    length = sum(p.length for p in patterns if p.is_line)
-    width = rows * HEX * _common_spacing(area, rows * length, n)
     return tuple(p.thickened(width) if p.is_line else p for p in patterns)
 
 
@@ -233,22 +234,24 @@ def fit_lines(
     seed: int = 0,
     check: bool = True,
 ) -> tuple[Pattern, ...]:
-    """The step's patterns for n robots, lines that cannot hold their goals at min_spacing
-    drawn as bands (module docstring, Bands). With ``check`` the bands start at
-    :func:`band_rows` and widen, up to _BAND_TRIES rows more, until the generated goals (seed)
-    keep min_spacing; without it the nominal row count is taken."""
+    """The step's patterns for n robots, its lines drawn as bands where the step cannot hold
+    the robots otherwise (module docstring, Bands). With ``check``: unchanged when the goals
+    generated for them (seed) keep min_spacing; else bands of :func:`band_width`, widened by
+    _BAND_WIDEN up to _BAND_TRIES times until the goals keep it. Without: bands of the
+    nominal :func:`band_width` (no goals generated)."""
     patterns = tuple(patterns)
-    rows = band_rows(patterns, n, min_spacing)
-    if rows <= 1:
+    if min_spacing <= 0 or n <= 1 or not any(p.is_line for p in patterns):
         return patterns
-    banded = thicken_lines(patterns, n, rows)
     if not check:
-        return banded
-    for extra in range(_BAND_TRIES + 1):
-        banded = thicken_lines(patterns, n, rows + extra)
+        return thicken_lines(patterns, band_width(patterns, n, min_spacing))
+    if _keeps_spacing(patterns, n, seed, min_spacing):
+        return patterns
+    width = band_width(patterns, n, min_spacing, nominal=False)
+    for k in range(_BAND_TRIES + 1):
+        banded = thicken_lines(patterns, width * _BAND_WIDEN**k)
         if _keeps_spacing(banded, n, seed, min_spacing):
             return banded
-    return thicken_lines(patterns, n, rows)
+    return thicken_lines(patterns, width)
 
 
 def _keeps_spacing(patterns: tuple[Pattern, ...], n: int, seed: int, min_spacing: float) -> bool:

@@ -1,13 +1,15 @@
-"""Planner figures: goal generation and the control tick split into its stages."""
+"""Planner figures: goal generation, show loading, the assignment (cold, warm and scipy's) and the
+control tick split into its stages."""
 
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
 
-from planner.assign import assign_goals
+from planner.assign import WarmAssignment, assign_goals, assignment_cost
 from planner.goals import clear_cache, generate_goals
 from planner.nhorca import bench_scene, nh_orca
 from planner.orca import orca_velocities
@@ -32,6 +34,8 @@ def run(quick: bool) -> dict[str, Any]:
         out["goal_generation"][str(n)] = median_ms(
             lambda p=pattern, n=n: _uncached_goals(p, n), repeat=reps, warmup=0
         )
+    out["assignment"] = _assignment_section(quick)
+    out["show_load"] = _show_loads(quick)
     for n in sizes:
         out["tick"][str(n)] = _tick_row(robot, n, quick)
     if "1000" in out["tick"]:
@@ -110,3 +114,128 @@ def _pyrvo_at(n: int, robot, quick: bool) -> dict[str, Any]:
         sim.set_agent_pref_velocity(i, (float(preferred[i, 0]), float(preferred[i, 1])))
     timing = median_ms(sim.do_step, repeat=3 if quick else 20)
     return {"pyrvo_ms": timing["median_ms"], "pyrvo_timing": timing}
+
+
+# ------------------------------------------------------------------------------------------
+# Assignment: cold and warm WarmAssignment beside scipy, random and transition instances
+
+ASSIGN_SIZES = (200, 1000, 2000)
+
+
+def _assignment_section(quick: bool) -> dict[str, Any]:
+    """Per n: a random instance (cold, warm after a 3 mm jitter, scipy) and the tick sequence
+    of a transition (robots on a jittered grid moving straight to goals on a disk at 12 mm per
+    tick with 2 mm noise, as a 10 Hz crowd at 0.12 m/s): warm median over the ticks after the
+    first, the cold first tick, scipy on a sample of the same ticks, goal changes per robot,
+    and the worst relative cost difference to scipy."""
+    sizes = (200,) if quick else ASSIGN_SIZES
+    out: dict[str, Any] = {}
+    for n in sizes:
+        out[str(n)] = {"random": _random_row(n, quick), "transition": _transition_row(n, quick)}
+    return out
+
+
+def _random_row(n: int, quick: bool) -> dict[str, Any]:
+    rng = np.random.default_rng(n)
+    p = rng.uniform(-1.0, 1.0, (n, 2)) * math.sqrt(n) * 0.1
+    g = rng.uniform(-1.0, 1.0, (n, 2)) * math.sqrt(n) * 0.1
+    reps = 1 if quick or n >= 2000 else 3
+
+    def cold():
+        WarmAssignment().solve(p, g)
+
+    solver = WarmAssignment()
+    solver.solve(p, g)
+    moved = [p + rng.normal(0.0, 0.003, p.shape) for _ in range(8 if quick else 20)]
+    k = iter(range(10**9))
+
+    def warm():
+        solver.solve(moved[next(k) % len(moved)], g)
+
+    return {
+        "cold": median_ms(cold, repeat=reps, warmup=0),
+        "warm": median_ms(warm, repeat=len(moved), warmup=0),
+        "scipy": median_ms(lambda: assign_goals(p, g), repeat=reps, warmup=0),
+    }
+
+
+def transition_ticks(n: int, ticks: int, seed: int = 0) -> tuple[list[np.ndarray], np.ndarray]:
+    """Positions (n, 2) per tick of a kinematic crowd moving from a jittered grid (0.16 m)
+    to uniform goals on a disk of the same density, each robot straight to its optimal goal
+    (recomputed every tick) at 12 mm per tick plus 2 mm noise; and the goals (n, 2)."""
+    rng = np.random.default_rng(seed)
+    side = int(math.ceil(math.sqrt(n)))
+    gx, gy = np.meshgrid(np.arange(side), np.arange(side))
+    p = np.column_stack([gx.ravel(), gy.ravel()])[:n] * 0.16
+    p = p - p.mean(axis=0) + rng.normal(0.0, 0.005, p.shape)
+    radius = math.sqrt(n * 0.16**2 * math.sqrt(3) / 2 / math.pi)
+    r = radius * np.sqrt(rng.uniform(0, 1, n))
+    t = rng.uniform(0, 2 * math.pi, n)
+    g = np.column_stack([r * np.cos(t), r * np.sin(t)])
+    solver = WarmAssignment()
+    out = []
+    for _ in range(ticks):
+        out.append(p)
+        d = g[solver.solve(p, g)] - p
+        dist = np.linalg.norm(d, axis=1, keepdims=True)
+        p = p + d / np.maximum(dist, 1e-12) * np.minimum(dist, 0.012)
+        p = p + rng.normal(0.0, 0.002, p.shape)
+    return out, g
+
+
+def _transition_row(n: int, quick: bool) -> dict[str, Any]:
+    ticks = 6 if quick else (40 if n >= 2000 else 80)
+    seq, g = transition_ticks(n, ticks)
+    solver = WarmAssignment()
+    times, changes, freed, chosen = [], 0, [], []
+    worst = 0.0
+    for k, p in enumerate(seq):
+        t0 = time.perf_counter()
+        chosen.append(solver.solve(p, g))
+        times.append((time.perf_counter() - t0) * 1e3)
+        if k > 0:
+            changes += solver.stats.changed
+            freed.append(solver.stats.freed)
+    sample = range(0, len(seq), max(1, len(seq) // (2 if quick or n >= 2000 else 5)))
+    scipy_ms = []
+    for k in sample:
+        p = seq[k]
+        t0 = time.perf_counter()
+        ref = assign_goals(p, g)
+        scipy_ms.append((time.perf_counter() - t0) * 1e3)
+        a, b = assignment_cost(p, g, chosen[k]), assignment_cost(p, g, ref)
+        worst = max(worst, abs(a - b) / max(b, 1e-300))
+    warm = np.asarray(times[1:])
+    return {
+        "ticks": len(seq),
+        "cold_first_tick_ms": times[0],
+        "warm_median_ms": float(np.median(warm)),
+        "warm_p90_ms": float(np.percentile(warm, 90)),
+        "warm_max_ms": float(warm.max()),
+        "scipy_median_ms": float(np.median(scipy_ms)),
+        "scipy_ticks_timed": len(sample),
+        "goal_changes": changes,
+        "goal_changes_per_robot": changes / n,
+        "freed_median": float(np.median(freed)),
+        "worst_relative_cost_difference": worst,
+    }
+
+
+def _show_loads(quick: bool) -> dict[str, Any]:
+    """Seconds to load (and capacity-check) each built-in show for 1000 robots, from a cold
+    goal cache (numba's kernels already compiled)."""
+    from swarmstage.config import ConfigError
+    from swarmstage.shows import builtin_shows, load_show
+
+    out: dict[str, Any] = {}
+    robots = 100 if quick else 1000
+    for name in builtin_shows():
+        clear_cache()
+        t0 = time.perf_counter()
+        try:
+            load_show(name, robots=robots)
+            out[name] = {"robots": robots, "seconds": time.perf_counter() - t0, "loads": True}
+        except ConfigError as e:
+            out[name] = {"robots": robots, "seconds": time.perf_counter() - t0, "loads": False}
+            out[name]["error"] = str(e)
+    return out

@@ -13,13 +13,17 @@ from scipy.spatial import cKDTree
 
 from planner import patterns as P
 from planner.goals import (
+    BAND_MARGIN,
     HEX,
     CapacityError,
+    band_width,
     clear_cache,
+    fit_lines,
     generate_goals,
     goal_spacing,
     minimum_counts,
     split_counts,
+    thicken_lines,
 )
 from planner.quality import all_inside, covering_radius_ratio, cvt_energy, min_distance_ratio
 
@@ -205,3 +209,39 @@ def test_any_shape_gets_n_goals_inside(kind, size, ratio, angle, n, seed):
     assert all_inside(g.positions, p)
     clear_cache()
     assert np.array_equal(g.positions, generate_goals([p], n, seed=seed).positions)
+
+
+def test_crowded_lines_become_bands():
+    line = P.polyline([(-3.0, 0.0), (3.0, 0.0)], BLUE)  # 6 m: 54 goals fit 0.11 m apart
+    assert band_width([line], 54, 0.11) == 0.0
+    assert fit_lines([line], 54, 0.11) == (line,)
+    width = band_width([line], 200, 0.11)
+    # the width at which 200 goals on the band's area (6 m x width) are BAND_MARGIN 0.11 apart
+    s = BAND_MARGIN * 0.11
+    assert 6.0 * width == pytest.approx(200 * HEX * s * s)
+    (band,) = thicken_lines([line], width)
+    assert not band.is_line and band.color == BLUE
+    assert band.area == pytest.approx(6.0 * width, rel=1e-9)
+    (fitted,) = fit_lines([line], 200, 0.11)
+    assert fitted.area >= band.area - 1e-9
+    g = generate_goals([fitted], 200, min_spacing=0.11)  # a band holds what the line could not
+    assert all_inside(g.positions, fitted)
+    assert cKDTree(g.positions).query(g.positions, k=2)[0][:, 1].min() >= 0.11
+    assert cvt_energy(g.positions, fitted) <= 0.090
+    # parallel rows: the goals spread across the band's width
+    y = np.sort(g.positions[:, 1])
+    assert y[-1] - y[0] >= 0.5 * width
+    # without fitting, the line still refuses and says how many fit
+    with pytest.raises(CapacityError, match="at most 54 robots fit"):
+        generate_goals([line], 200, min_spacing=0.11)
+
+
+def test_bands_share_the_step_with_filled_patterns():
+    disk = P.disk((0.0, 2.0), 1.0, RED)
+    wave = P.polyline([(-3.0, -1.0), (0.0, -1.5), (3.0, -1.0)], BLUE)
+    fitted = fit_lines([disk, wave], 400, 0.11)
+    assert fitted[0] is disk and not fitted[1].is_line
+    g = generate_goals(fitted, 400, min_spacing=0.11)
+    counts = np.bincount(g.pattern)
+    assert counts.sum() == 400 and counts.min() > 100
+    assert fit_lines([disk], 30, 0.11) == (disk,)  # no line, nothing to do

@@ -247,3 +247,21 @@ def test_validate_step_overlap_and_arena():
     show = Show("s", 10, (Step("two", 1.0, (a, b)),)).scaled(2.0)
     assert show.steps[0].patterns[1].geometry.centroid.x == pytest.approx(0.6)
     assert show.steps[0].hold == 1.0 and show.robots == 10
+
+
+def test_thickened_line_is_a_band():
+    line = P.polyline([(-0.5, 0.0), (0.5, 0.0)], RED)
+    band = line.thickened(0.2)
+    assert not band.is_line and band.kind == "polyline" and band.color == RED
+    assert band.area == pytest.approx(1.0 * 0.2, rel=1e-9)  # flat ends: length x width
+    assert band.contains(np.array([[0.0, 0.099], [0.0, 0.101], [0.51, 0.0]])).tolist() == [
+        True,
+        False,
+        False,
+    ]
+    closed = P.polyline([(0, 0), (1, 0), (1, 1), (0, 1)], RED, closed=True).thickened(0.1)
+    assert len(closed.geometry.interiors) == 1  # a closed stroke becomes a frame
+    with pytest.raises(PatternError, match="only a line pattern"):
+        band.thickened(0.1)
+    with pytest.raises(PatternError, match="band width must be > 0"):
+        line.thickened(0.0)

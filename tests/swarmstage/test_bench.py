@@ -34,3 +34,19 @@ def test_bench_unknown_section():
 
     with pytest.raises(SystemExit, match="unknown section 'gpu'"):
         main(["bench", "--section", "gpu"])
+
+
+def test_bench_planner_assignment_and_show_loads_quick(tmp_path):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--section", "planner", "--json", str(out)]) == 0
+    planner = json.loads(out.read_text())["planner"]
+    row = planner["assignment"]["200"]
+    for kind in ("cold", "warm", "scipy"):
+        assert row["random"][kind]["median_ms"] > 0
+    tr = row["transition"]
+    assert tr["ticks"] >= 2 and tr["warm_median_ms"] > 0 and tr["scipy_median_ms"] > 0
+    assert tr["worst_relative_cost_difference"] <= 1e-9  # the warm solver is exact
+    assert 0 <= tr["goal_changes_per_robot"] < 1
+    loads = planner["show_load"]
+    assert {"paper", "shapes", "drawn", "thousand"} <= set(loads)
+    assert all(v["loads"] and v["seconds"] > 0 for v in loads.values())

@@ -107,7 +107,7 @@ def test_paper_quality_figures(robots):
 
 
 def test_example_shows_use_every_kind():
-    assert {"paper", "shapes", "drawn"} <= set(builtin_shows())
+    assert {"paper", "shapes", "drawn", "thousand"} <= set(builtin_shows())
     kinds = {
         p.kind
         for name in ("paper", "shapes", "drawn")
@@ -358,3 +358,56 @@ def test_bad_top_level(tmp_path, text, message):
 def test_unknown_show_name():
     with pytest.raises(ConfigError, match=r"no-such-show: no such show \(built-in: .*paper"):
         load_show("no-such-show")
+
+
+# ------------------------------------------------------------------------------------------
+# A thousand robots: bands, the built-in show drawn for a thousand
+
+
+def test_thousand_show_loads_for_its_count_and_for_1000():
+    small = load_show("thousand")
+    assert small.robots == 24 and small.scale == 1.0
+    assert any(p.is_line for s in small.show.steps for p in s.patterns)  # strokes: one row
+    big = load_show("thousand", robots=1000)  # every step's goals checked at 0.11 m
+    assert big.scale == pytest.approx(math.sqrt(1000 / 24))
+    assert not any(p.is_line for s in big.show.steps for p in s.patterns)  # thick strokes
+    assert [s.name for s in big.show.steps] == [
+        "sun over the sea",
+        "1000",
+        "flower",
+        "spiral",
+        "star in a ring",
+    ]
+
+
+def test_paper_lines_become_bands_for_many_robots(campaign):
+    counts = (300, 1000) if campaign else (300,)
+    for n in counts:
+        loaded = load_show("paper", robots=n)
+        lines = loaded.show.steps[1].patterns
+        assert [p.kind for p in lines] == ["polyline", "polyline"]
+        assert not any(p.is_line for p in lines)
+        g = generate_goals(lines, n, seed=0, min_spacing=SPACING)
+        for k, p in enumerate(lines):
+            assert all_inside(g.positions[g.pattern == k], p)
+    if campaign:
+        load_show("shapes", robots=1000)
+
+
+def test_bands_false_keeps_refusing(tmp_path):
+    line = """
+        [[step.pattern]]
+        shape = "polyline"
+        points = [[-0.6, 0.0], [0.6, 0.0]]
+        color = [1, 2, 3]
+        """
+    path = _show(tmp_path, line, robots=10)
+    loaded = load_show(path, robots=40)  # 40 goals on a 2.4 m line: a band
+    assert not loaded.show.steps[0].patterns[0].is_line
+    text = open(path).read().replace('name = "test"\n', 'name = "test"\nbands = false\n')
+    open(path, "w").write(text)
+    with pytest.raises(ConfigError, match=r"step\[0\]\.pattern\[0\]: 40 robots: too many"):
+        load_show(path, robots=40)
+    open(path, "w").write(text.replace("bands = false", "bands = 1"))
+    with pytest.raises(ConfigError, match=r"bands: must be true or false"):
+        load_show(path)
