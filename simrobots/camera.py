@@ -1,4 +1,5 @@
-"""Simulated overhead camera: renders the robots' IR LEDs from their true poses (DESIGN 5, 11).
+"""Simulated overhead camera: renders the robots' IR LEDs from their true poses
+(docs/architecture.md sections 5, 11, 14).
 
 Each robot carries three LEDs in its body frame (x forward, y left), millimetres: R = (-18, 0),
 F = (+18, 0) always on, C = (-18, +15) showing its codeword. Robot i shows bit
@@ -21,17 +22,32 @@ Disturbances: :class:`Occlusion` (some LEDs of one robot hidden in a time window
 also the way to render fixed reference LEDs for calibration), dropped frames (``drop_probability``
 per frame, or the frame indices in ``drop_frames``): :meth:`SimCamera.render` returns None;
 ``led_gain_jitter`` varies the brightness of each LED by up to that fraction (seeded).
+
+That is the *ideal* camera profile, the default. The *realistic* profile
+(``SimCamera(..., profile=realistic())``, :mod:`simrobots.camera_effects`) renders what a lab's
+overhead camera delivers: bloom, brightness spread and fall-off with viewing angle, motion blur
+over the exposure, window light, vignetting, hot spots, shot and read noise, MJPEG, jittered
+stamps (:meth:`SimCamera.capture`), bursts of dropped frames, and a rendering camera that differs
+from the calibration ``model`` the tracker is given (``render_model``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from tracker.camera_model import CameraModel
+from simrobots.camera_effects import (
+    CameraProfile,
+    RealisticRenderer,
+    camera_like,
+    ideal,
+    perturbed_camera,
+)
+from tracker.camera_model import CameraModel, apply_homography
 from tracker.frames import Frame
 
 # LED positions in the body frame, metres, in the order R, F, C (DESIGN 5).
@@ -84,9 +100,18 @@ def led_positions(poses: np.ndarray) -> np.ndarray:
 class SimCamera:
     """Renders frames of the fleet (module docstring).
 
-    ``camera_model``: the CameraModel (image size, K, dist, homography). ``fleet_codes``: (n, L)
-    uint8 bit matrix in fleet order (``tracker.ledcode.codes_as_arrays``). ``bit_period``: s per
-    bit. ``phase``/``drift`` override the seeded draws ((n,) s and (n,) fractions).
+    ``camera_model``: the CameraModel (image size, K, dist, homography) -- the calibration the
+    tracker is given. ``fleet_codes``: (n, L) uint8 bit matrix in fleet order
+    (``tracker.ledcode.codes_as_arrays``). ``bit_period``: s per bit. ``phase``/``drift``
+    override the seeded draws ((n,) s and (n,) fractions). ``profile``: the camera effects
+    (:mod:`simrobots.camera_effects`; default the ideal camera). ``led_spot_radius_px``,
+    ``led_gain`` (peak exposure), ``noise_sigma`` (read noise, grey levels), ``background``
+    (dark level, grey levels), ``led_gain_jitter`` (brightness spread) and ``noise_bank`` (bank
+    frames), when given, override the profile's values.
+
+    Under a profile with a calibration error the frames are rendered by ``render_model``, a
+    perturbed copy of ``camera_model`` (:func:`simrobots.camera_effects.perturbed_camera`);
+    ``model`` stays the nominal calibration.
     """
 
     def __init__(
@@ -95,11 +120,12 @@ class SimCamera:
         fleet_codes: np.ndarray,
         bit_period: float,
         *,
+        profile: CameraProfile | None = None,
         seed: int = 0,
-        led_spot_radius_px: float = 2.5,
-        led_gain: float = 12.0,
-        noise_sigma: float = 2.0,
-        background: float = 8.0,
+        led_spot_radius_px: float | None = None,
+        led_gain: float | None = None,
+        noise_sigma: float | None = None,
+        background: float | None = None,
         drift_max: float = 0.01,
         phase: Sequence[float] | np.ndarray | None = None,
         drift: Sequence[float] | np.ndarray | None = None,
@@ -107,38 +133,55 @@ class SimCamera:
         reflections: Iterable[Reflection] = (),
         drop_probability: float = 0.0,
         drop_frames: Iterable[int] = (),
-        led_gain_jitter: float = 0.0,
-        noise_bank: int = 0,
+        led_gain_jitter: float | None = None,
+        noise_bank: int | None = None,
     ) -> None:
         codes = np.asarray(fleet_codes)
         if codes.ndim != 2 or (codes.size and not np.isin(codes, (0, 1)).all()):
             raise ValueError(f"fleet_codes must be an (n, L) array of 0/1, got shape {codes.shape}")
         if not bit_period > 0:
             raise ValueError(f"bit_period must be > 0 s, got {bit_period}")
-        if not led_spot_radius_px > 0 or not led_gain > math.log(2):
-            raise ValueError("led_spot_radius_px must be > 0 and led_gain > ln 2")
-        if noise_sigma < 0 or not 0 <= drop_probability <= 1 or drift_max < 0:
+        if noise_bank is not None and noise_bank < 0:
+            raise ValueError(f"noise_bank must be >= 0, got {noise_bank}")
+        if led_gain_jitter is not None and not 0 <= led_gain_jitter < 1:
+            raise ValueError(f"led_gain_jitter must be in [0, 1), got {led_gain_jitter}")
+        overrides = {
+            "led_spot_radius_px": led_spot_radius_px,
+            "led_peak_exposure": led_gain,
+            "read_noise_grey": noise_sigma,
+            "dark_level_grey": background,
+            "led_brightness_spread": led_gain_jitter,
+            "noise_bank_frames": noise_bank,
+        }
+        try:
+            profile = dataclasses.replace(
+                profile or ideal(), **{k: v for k, v in overrides.items() if v is not None}
+            )
+        except ValueError:
+            raise ValueError(
+                "led_spot_radius_px must be > 0 and led_gain > ln 2, noise_sigma >= 0"
+            ) from None
+        if not 0 <= drop_probability <= 1 or drift_max < 0:
             raise ValueError("noise_sigma, drift_max must be >= 0, drop_probability in [0, 1]")
+        self.profile = profile
         self.model = camera_model
         self.width, self.height = camera_model.width, camera_model.height
         self.codes = codes.astype(np.uint8)
         self.n, self.code_length = self.codes.shape
         self.bit_period = float(bit_period)
-        self.led_spot_radius_px = float(led_spot_radius_px)
-        self.led_gain = float(led_gain)
-        self.noise_sigma = float(noise_sigma)
-        self.background = float(background)
+        self.led_spot_radius_px = float(profile.led_spot_radius_px)
+        self.led_gain = float(profile.led_peak_exposure)
+        self.noise_sigma = float(profile.read_noise_grey)
+        self.background = float(profile.dark_level_grey)
         rng = np.random.default_rng(seed)
         L = max(self.code_length, 1)
         drawn_phase = rng.uniform(0.0, L * self.bit_period, self.n)
         drawn_drift = rng.uniform(-drift_max, drift_max, self.n)
         self.phase = drawn_phase if phase is None else np.asarray(phase, np.float64).reshape(self.n)
         self.drift = drawn_drift if drift is None else np.asarray(drift, np.float64).reshape(self.n)
-        if not 0 <= led_gain_jitter < 1:
-            raise ValueError(f"led_gain_jitter must be in [0, 1), got {led_gain_jitter}")
         # (n, 3) exposure of each LED: LEDs and their angles to the camera differ
         self.led_gains = self.led_gain * (
-            1.0 + led_gain_jitter * rng.uniform(-1.0, 1.0, (self.n, 3))
+            1.0 + profile.led_brightness_spread * rng.uniform(-1.0, 1.0, (self.n, 3))
         )
         self.occlusions = tuple(occlusions)
         for o in self.occlusions:
@@ -151,18 +194,34 @@ class SimCamera:
         # noise_bank > 0: draw that many noise frames once and serve each frame one of them,
         # circularly shifted by a random offset -- a ~10 ms normal draw of 1.3 Mpx per frame
         # becomes a ~1 ms copy (the simulator's loop; tests of the tracker use fresh noise)
-        if noise_bank < 0:
-            raise ValueError(f"noise_bank must be >= 0, got {noise_bank}")
-        self.noise_bank = int(noise_bank)
+        self.noise_bank = int(profile.noise_bank_frames)
         self._bank: np.ndarray | None = None
         self._drop_rng = np.random.default_rng([seed, 2])
+        self._burst_rng = np.random.default_rng([seed, 5])
+        self._stamp_rng = np.random.default_rng([seed, 6])
+        self._burst_left = 0
         self.dropped = 0
+        # the camera as it really is (a calibration is never exact)
+        if profile.calibration_error_px > 0:
+            true = perturbed_camera(
+                camera_like(camera_model), seed=seed, rms_px=profile.calibration_error_px
+            )
+            self.render_model = CameraModel(true)
+        else:
+            self.render_model = camera_model
+        self._realistic: RealisticRenderer | None = None
+        if not profile.is_ideal:
+            self._realistic = RealisticRenderer(
+                self.render_model, profile, np.random.default_rng([seed, 3]), seed
+            )
+        self._previous: tuple[float, np.ndarray] | None = None  # (t, poses) of the last render
 
     @classmethod
     def from_config(cls, camera: object, fleet: object, **options: object) -> SimCamera:
         """A SimCamera for a camera config (CameraConfig-like: width, height, K, dist,
         homography) and a fleet config (``bit_period`` and ``robots`` with ``.code``, e.g.
-        ``swarmstage.config.FleetConfig``); ``options`` go to the constructor (seed, noise...)."""
+        ``swarmstage.config.FleetConfig``); ``options`` go to the constructor (``profile``, seed,
+        noise...)."""
         from tracker.ledcode import codes_as_arrays
 
         codes = codes_as_arrays([r.code for r in fleet.robots])  # type: ignore[attr-defined]
@@ -191,8 +250,12 @@ class SimCamera:
 
     def visible(self, poses: np.ndarray, t: float) -> np.ndarray:
         """(n, 3) bool: LEDs lit, not occluded, robot present (finite pose) at time t."""
+        return self.led_on(t) & self.in_view(poses, t)
+
+    def in_view(self, poses: np.ndarray, t: float) -> np.ndarray:
+        """(n, 3) bool: LEDs not occluded on a present robot (finite pose) at time t."""
         poses = self._poses(poses)
-        vis = self.led_on(t) & np.all(np.isfinite(poses), axis=1)[:, None]
+        vis = np.repeat(np.all(np.isfinite(poses), axis=1)[:, None], 3, axis=1)
         for o in self.occlusions:
             if o.t_start <= t < o.t_end:
                 for name in o.leds:
@@ -208,7 +271,7 @@ class SimCamera:
         if robot.size == 0:
             return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
         xy = led_positions(poses[robot])[np.arange(robot.size), led]
-        return self.model.arena_to_pixels(xy), np.stack([robot, led], axis=1)
+        return self.render_model.arena_to_pixels(xy), np.stack([robot, led], axis=1)
 
     def reflection_centres(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reflections active at t: (k, 2) pixel centres, (k,) radius px, (k,) gain."""
@@ -218,23 +281,47 @@ class SimCamera:
         xy = np.stack([r.position(t) for r in active])
         radius = np.array([r.radius_px or self.led_spot_radius_px for r in active])
         gain = np.array([r.gain for r in active])
-        return self.model.arena_to_pixels(xy), radius, gain
+        return self.render_model.arena_to_pixels(xy), radius, gain
 
     # ------------------------------------------------------------------ rendering
 
     def is_dropped(self, index: int | None) -> bool:
-        """Whether the frame with this index is dropped (draws from the drop generator)."""
+        """Whether the frame with this index is dropped (draws from the drop generators): in
+        ``drop_frames``, a random drop (``drop_probability``), or part of a burst of dropped
+        frames (the profile's ``drop_burst_per_frame``, ``drop_burst_frames``)."""
+        if self._burst_left > 0:
+            self._burst_left -= 1
+            return True
+        burst = self.profile.drop_burst_per_frame
+        if burst > 0 and self._burst_rng.random() < burst:
+            self._burst_left = self.profile.drop_burst_frames - 1
+            return True
         if index is not None and index in self.drop_frames:
             return True
         return self.drop_probability > 0 and self._drop_rng.random() < self.drop_probability
 
-    def render(self, poses: np.ndarray, t: float, *, index: int | None = None) -> np.ndarray | None:
+    def render(
+        self,
+        poses: np.ndarray,
+        t: float,
+        *,
+        index: int | None = None,
+        pose_rate: np.ndarray | None = None,
+    ) -> np.ndarray | None:
         """(H, W) uint8 frame of the robots at ``poses`` ((n, 3) m, rad, fleet order; a NaN row =
-        robot absent) at time ``t`` (s); None when the frame is dropped (``index`` is the frame
-        number checked against ``drop_frames``)."""
+        robot absent) at time ``t`` (s, the middle of the exposure); None when the frame is
+        dropped (``index`` is the frame number checked against ``drop_frames``).
+
+        Motion blur (a profile with an exposure time) needs the robots' motion: ``pose_rate``
+        (n, 3) m/s, m/s, rad/s; when not given it is the difference to the previous call's
+        poses if that was at most 0.1 s earlier (the simulator renders every frame), else 0."""
+        poses = self._poses(poses)
+        rate = self._rate(poses, t, pose_rate)
         if self.is_dropped(index):
             self.dropped += 1
             return None
+        if self._realistic is not None:
+            return self._render_realistic(poses, t, rate)
         uv, ids = self.spot_centres(poses, t)
         ruv, rradius, rgain = self.reflection_centres(t)
         radius = np.concatenate([np.full(uv.shape[0], self.led_spot_radius_px), rradius])
@@ -244,10 +331,73 @@ class SimCamera:
         nominal = np.concatenate([np.full(uv.shape[0], self.led_gain), rgain * self.led_gain])
         return self.render_spots(np.concatenate([uv, ruv]), radius, gain, nominal_gain=nominal)
 
+    def _rate(self, poses: np.ndarray, t: float, pose_rate: np.ndarray | None) -> np.ndarray:
+        previous, self._previous = self._previous, (float(t), poses.copy())
+        if pose_rate is not None:
+            rate = np.asarray(pose_rate, np.float64)
+            if rate.shape != (self.n, 3):
+                raise ValueError(f"pose_rate must be ({self.n}, 3), got {rate.shape}")
+            return np.nan_to_num(rate)
+        if previous is None or not 0 < t - previous[0] <= 0.1 or self.profile.exposure_s == 0:
+            return np.zeros((self.n, 3))
+        dt = t - previous[0]
+        d = poses - previous[1]
+        d[:, 2] = np.angle(np.exp(1j * d[:, 2]))
+        return np.nan_to_num(d / dt)
+
+    def _render_realistic(self, poses: np.ndarray, t: float, rate: np.ndarray) -> np.ndarray:
+        """Spots of every lit LED over the exposure (motion blur, blinking during it), their
+        brightness (spread, fall-off with viewing angle, vignetting), then the renderer."""
+        p = self.profile
+        model = self.render_model
+        S = p.exposure_substeps if p.exposure_s > 0 else 1
+        offsets = ((np.arange(S) + 0.5) / S - 0.5) * p.exposure_s  # s from the frame time
+        robot, led = np.nonzero(self.in_view(poses, t))
+        lit = np.stack([self.led_on(t + o)[robot, led] for o in offsets])  # (S, m)
+        sub = poses[None, robot] + offsets[:, None, None] * rate[None, robot]  # (S, m, 3)
+        c, s_ = np.cos(sub[..., 2]), np.sin(sub[..., 2])
+        bx, by = LED_BODY[led, 0], LED_BODY[led, 1]
+        xy = np.stack([sub[..., 0] + c * bx - s_ * by, sub[..., 1] + s_ * bx + c * by], axis=-1)
+        m = robot.size
+        refl_xy = [r.position(t) for r in self.reflections if r.t_start <= t < r.t_end]
+        refl = [r for r in self.reflections if r.t_start <= t < r.t_end]
+        if refl:
+            rxy = np.stack(refl_xy)
+            xy = np.concatenate([xy, np.broadcast_to(rxy, (S, len(refl), 2))], axis=1)
+            lit = np.concatenate([lit, np.ones((S, len(refl)), bool)], axis=1)
+        uv = model.arena_to_pixels(xy.reshape(-1, 2)).reshape(S, -1, 2)
+        mid_xy = xy.mean(axis=0)
+        mid_uv = uv.mean(axis=0)
+        # brightness: per LED spread, the LED's emission towards the camera, vignetting
+        tan = np.linalg.norm(apply_homography(model.K_inv @ model.H, mid_xy), axis=1)
+        falloff = (1.0 + tan * tan) ** (-0.5 * p.led_falloff_exponent)
+        rho = np.hypot(mid_uv[:, 0] - model.K[0, 2], mid_uv[:, 1] - model.K[1, 2])
+        vignette = 1.0 - p.vignetting_at_corner * (rho / self._realistic.rho_corner) ** 2
+        base = np.concatenate(
+            [self.led_gains[robot, led], np.array([r.gain * self.led_gain for r in refl])]
+        )
+        gain = base * falloff * np.clip(vignette, 0.0, 1.0)
+        nominal = np.concatenate(
+            [np.full(m, self.led_gain), np.array([r.gain * self.led_gain for r in refl])]
+        )
+        weight = lit.astype(np.float64) / S
+        bloom = p.bloom_fraction * gain * weight.sum(axis=0)
+        return self._realistic.render(uv, weight, gain, nominal, mid_uv, bloom)
+
     def capture(self, poses: np.ndarray, t: float, index: int) -> Frame | None:
-        """:meth:`render` wrapped in a Frame (None when dropped)."""
+        """:meth:`render` wrapped in a Frame (None when dropped). The stamp is ``t`` plus the
+        profile's stamp jitter (uniform in +-``stamp_jitter_s``; exactly ``t`` when 0)."""
         image = self.render(poses, t, index=index)
-        return None if image is None else Frame(int(index), float(t), image)
+        if image is None:
+            return None
+        return Frame(int(index), self.stamp(t), image)
+
+    def stamp(self, t: float) -> float:
+        """The stamp a frame exposed at ``t`` (s) gets: ``t`` + the jitter (one draw)."""
+        j = self.profile.stamp_jitter_s
+        if j == 0:
+            return float(t)
+        return float(t + self._stamp_rng.uniform(-j, j))
 
     def render_spots(
         self,

@@ -1,0 +1,497 @@
+"""What a lab camera does to the frames (docs/architecture.md section 14): the camera profile,
+the realistic renderer and the calibration error.
+
+:class:`CameraProfile` is one frozen set of camera-effect parameters. :func:`ideal` is the
+perfect camera the simulator always had (sharp saturated spots on a flat background with white
+noise, exact calibration); :func:`realistic` is what an overhead USB camera with an IR-pass filter
+delivers in a lab:
+
+- **LEDs**: a saturated core (the ideal spot, ``led_spot_radius_px`` at half intensity for a
+  nominal LED) plus a wide **bloom** halo (lens scatter, ``bloom_fraction`` of the core exposure,
+  Gaussian of ``bloom_sigma_px``) added in exposure before the sensor's saturating response
+  ``255 (1 - exp(-E))``; every LED's brightness differs by up to ``led_brightness_spread``
+  (uniform, fixed per LED, seeded) and falls off with the viewing angle theta from the camera
+  as ``cos(theta) ** led_falloff_exponent`` (the LEDs radiate upwards).
+- **Motion blur**: the exposure lasts ``exposure_s``, centred on the frame time; the robot moves
+  and turns during it (``exposure_substeps`` sub-exposures along its motion), and a C LED that
+  switches during the exposure shows partly lit.
+- **Background**: a dark level plus an ambient IR gradient (light from a window on one side,
+  ``ambient_window_grey`` more at that edge, a smooth ramp), a few static **hot spots**
+  (reflections: LED-like dots, a glare patch, a streak), all under **vignetting** (brightness
+  ``1 - vignetting_at_corner (rho / rho_corner) ** 2`` at distance rho from the principal point;
+  it dims the LEDs too).
+- **Noise**: read noise (``read_noise_grey``) and shot noise (variance
+  ``shot_noise_grey2_per_grey`` times the signal in grey levels).
+- **JPEG** at ``jpeg_quality`` (a USB camera in MJPEG mode), encoded and decoded with OpenCV.
+- **Timing**: frame stamps jittered uniformly by +-``stamp_jitter_s``; now and then
+  (``drop_burst_per_frame``) a burst of ``drop_burst_frames`` frames never arrives.
+- **Calibration**: the camera that renders differs from the calibration the tracker is given by
+  ``calibration_error_px`` RMS reprojection over the image (:func:`perturbed_camera`).
+
+Rendering stays fast (the simulator renders 30 frames per simulated second): the background,
+its noise and its JPEG artefacts come from a bank of pre-rendered frames (each 8-pixel band of a
+frame from a random bank frame), and only the 8x8 JPEG blocks an LED touches are rendered and
+compressed per frame. Baseline JPEG codes every 8x8 block of a grey image on its own (the DC
+difference coding is lossless), so compressing those blocks as a mosaic gives them exactly the
+artefacts they would have in the whole frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any
+
+import cv2
+import numpy as np
+
+from tracker.camera_model import CameraLike, CameraModel
+
+
+@dataclass(frozen=True)
+class CameraProfile:
+    """Camera-effect parameters of the simulated camera (module docstring). Grey levels are of
+    the 8-bit frame; exposures are in units where 1 brings a pixel to 1 - 1/e of saturation."""
+
+    name: str = "ideal"
+    led_spot_radius_px: float = 2.5  # half-intensity radius of a nominal LED's core
+    led_peak_exposure: float = 12.0  # exposure at the centre of a nominal LED's core
+    led_brightness_spread: float = 0.0  # each LED x (1 + U(-spread, spread)), fixed per LED
+    led_falloff_exponent: float = 0.0  # brightness x cos(viewing angle) ** exponent
+    bloom_fraction: float = 0.0  # bloom peak exposure / core peak exposure
+    bloom_sigma_px: float = 4.0  # bloom halo Gaussian sigma
+    exposure_s: float = 0.0  # exposure time, centred on the frame time (0: instantaneous)
+    exposure_substeps: int = 4  # sub-exposures for motion blur and blinking during exposure
+    dark_level_grey: float = 8.0  # background level without ambient light
+    ambient_window_grey: float = 0.0  # extra ambient IR at the window side of the image
+    vignetting_at_corner: float = 0.0  # fractional brightness loss at the image corners
+    hot_spots: int = 0  # static reflections in the background
+    read_noise_grey: float = 2.0  # sensor read noise, standard deviation
+    shot_noise_grey2_per_grey: float = 0.0  # shot-noise variance per grey level of signal
+    noise_bank_frames: int = 0  # pre-rendered noisy frames served round (0: fresh noise)
+    jpeg_quality: int = 0  # MJPEG quality 1..100 (0: lossless)
+    stamp_jitter_s: float = 0.0  # frame stamps jittered uniformly by +- this
+    drop_burst_per_frame: float = 0.0  # probability per frame that a burst of drops starts
+    drop_burst_frames: int = 3  # frames lost in one burst
+    calibration_error_px: float = 0.0  # RMS reprojection error of the tracker's calibration
+
+    def __post_init__(self) -> None:
+        checks = (
+            (self.led_spot_radius_px > 0, "led_spot_radius_px must be > 0"),
+            (self.led_peak_exposure > math.log(2.0), "led_peak_exposure must be > ln 2"),
+            (0 <= self.led_brightness_spread < 1, "led_brightness_spread must be in [0, 1)"),
+            (self.led_falloff_exponent >= 0, "led_falloff_exponent must be >= 0"),
+            (self.bloom_fraction >= 0 and self.bloom_sigma_px > 0, "bad bloom"),
+            (self.exposure_s >= 0 and self.exposure_substeps >= 1, "bad exposure"),
+            (self.dark_level_grey >= 0 and self.ambient_window_grey >= 0, "bad background"),
+            (0 <= self.vignetting_at_corner < 1, "vignetting_at_corner must be in [0, 1)"),
+            (self.hot_spots >= 0 and self.noise_bank_frames >= 0, "counts must be >= 0"),
+            (self.read_noise_grey >= 0 and self.shot_noise_grey2_per_grey >= 0, "bad noise"),
+            (0 <= self.jpeg_quality <= 100, "jpeg_quality must be in 0..100"),
+            (self.stamp_jitter_s >= 0, "stamp_jitter_s must be >= 0"),
+            (0 <= self.drop_burst_per_frame <= 1, "drop_burst_per_frame must be in [0, 1]"),
+            (self.drop_burst_frames >= 1, "drop_burst_frames must be >= 1"),
+            (self.calibration_error_px >= 0, "calibration_error_px must be >= 0"),
+        )
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(f"camera profile {self.name!r}: {message}")
+
+    @property
+    def is_ideal(self) -> bool:
+        """True when no realistic effect is on: frames render exactly as the ideal camera's."""
+        return (
+            self.led_falloff_exponent == 0
+            and self.bloom_fraction == 0
+            and self.exposure_s == 0
+            and self.ambient_window_grey == 0
+            and self.vignetting_at_corner == 0
+            and self.hot_spots == 0
+            and self.shot_noise_grey2_per_grey == 0
+            and self.jpeg_quality == 0
+        )
+
+
+def ideal() -> CameraProfile:
+    """The perfect camera: sharp spots on a flat background, white noise, exact calibration,
+    exact stamps (the frames the simulator has always rendered)."""
+    return CameraProfile()
+
+
+def realistic() -> CameraProfile:
+    """A lab's overhead IR camera (module docstring): bloom, brightness spread, fall-off, motion
+    blur over 8 ms, window light, vignetting, hot spots, shot and read noise, MJPEG at quality 80,
+    +-3 ms stamps, bursts of 3 dropped frames about every 10 s, 1 px calibration error."""
+    return CameraProfile(
+        name="realistic",
+        led_spot_radius_px=2.3,
+        led_peak_exposure=20.0,
+        led_brightness_spread=0.3,
+        led_falloff_exponent=2.5,
+        bloom_fraction=0.015,
+        bloom_sigma_px=4.0,
+        exposure_s=0.008,
+        exposure_substeps=4,
+        dark_level_grey=7.0,
+        ambient_window_grey=50.0,
+        vignetting_at_corner=0.35,
+        hot_spots=5,
+        read_noise_grey=1.8,
+        shot_noise_grey2_per_grey=0.15,
+        noise_bank_frames=8,
+        jpeg_quality=80,
+        stamp_jitter_s=0.003,
+        drop_burst_per_frame=1.0 / 300.0,
+        drop_burst_frames=3,
+        calibration_error_px=1.0,
+    )
+
+
+PROFILES = {"ideal": ideal, "realistic": realistic}
+
+
+def profile_named(name: str) -> CameraProfile:
+    """The profile for ``--camera NAME`` (ideal | realistic); ValueError names the choices."""
+    try:
+        return PROFILES[name]()
+    except KeyError:
+        raise ValueError(
+            f"unknown camera profile {name!r}: choose {' or '.join(PROFILES)}"
+        ) from None
+
+
+# ------------------------------------------------------------------------------ calibration error
+
+
+def camera_like(model: CameraModel) -> SimpleNamespace:
+    """A CameraLike (width, height, K, dist, homography) of a CameraModel."""
+    return SimpleNamespace(
+        width=model.width,
+        height=model.height,
+        K=model.K.copy(),
+        dist=model.dist.copy(),
+        homography=model.H.copy(),
+    )
+
+
+def reprojection_rms_px(a: CameraLike, b: CameraLike, *, samples: int = 25) -> float:
+    """RMS pixel distance between where cameras ``a`` and ``b`` put the LED-plane points that
+    ``a`` sees on a grid over its image (3 % margin): the reprojection error a calibration ``a``
+    shows against the true camera ``b``."""
+    ma, mb = CameraModel(a), CameraModel(b)
+    gu = np.linspace(0.03, 0.97, samples) * (ma.width - 1)
+    gv = np.linspace(0.03, 0.97, samples) * (ma.height - 1)
+    uv = np.stack(np.meshgrid(gu, gv), axis=-1).reshape(-1, 2)
+    err = mb.arena_to_pixels(ma.pixels_to_arena(uv)) - uv
+    return float(np.sqrt(np.mean(np.sum(err * err, axis=1))))
+
+
+def perturbed_camera(camera: CameraLike, *, seed: int, rms_px: float = 1.0) -> Any:
+    """The camera as it really is when ``camera`` is its calibration with ``rms_px`` RMS
+    reprojection error over the image: a seeded perturbation of the intrinsics (focal lengths,
+    principal point), the distortion (k1, k2, p1, p2) and the homography (a shift, rotation,
+    scale and tilt of the LED plane), scaled so that :func:`reprojection_rms_px` is ``rms_px``
+    (to 1 %). Returns a copy of ``camera`` (``dataclasses.replace`` for a dataclass, else a
+    namespace) with perturbed ``K``, ``dist`` and ``homography``."""
+    if rms_px < 0:
+        raise ValueError(f"rms_px must be >= 0, got {rms_px}")
+    rng = np.random.default_rng([seed, 41])
+    K0 = np.asarray(camera.K, np.float64).reshape(3, 3)
+    d0 = np.asarray(camera.dist, np.float64).ravel()
+    H0 = np.asarray(camera.homography, np.float64).reshape(3, 3)
+    f = 0.5 * (K0[0, 0] + K0[1, 1])
+    # unit perturbation: each term alone moves pixels by roughly a pixel at the image edge
+    z = rng.standard_normal(12)
+    half = 0.5 * max(int(camera.width), int(camera.height))
+    dK = np.array([[z[0] * f / half, 0.0, z[2]], [0.0, z[1] * f / half, z[3]], [0.0, 0.0, 0.0]])
+    dd = np.zeros_like(d0)
+    r2 = (half / f) ** 2
+    dd[:4] = [z[4] / (half * r2), z[5] / (half * r2 * r2), z[6] / (2 * half), z[7] / (2 * half)]
+    # LED plane: shift (px), rotation and scale (1 px at the edge), tilt (1 px at the edge)
+    c, s = math.cos(z[9] / half), math.sin(z[9] / half)
+    sc = 1.0 + z[10] / half
+    A = np.array([[sc * c, -sc * s, 0.0], [sc * s, sc * c, 0.0], [0.0, 0.0, 1.0]])
+    scale_m = 1.0 / np.sqrt(abs(np.linalg.det(H0[:2, :2]) / H0[2, 2] ** 2))  # m per px
+    tilt = z[11] / half / (half * scale_m)
+    shift = z[8] * scale_m
+
+    def build(alpha: float) -> Any:
+        a = alpha
+        T = np.array(
+            [
+                [1.0 + a * (A[0, 0] - 1), a * A[0, 1], a * shift],
+                [a * A[1, 0], 1.0 + a * (A[1, 1] - 1), -a * shift],
+                [a * tilt, -a * tilt, 1.0],
+            ]
+        )
+        fields = {"K": K0 + a * dK, "dist": d0 + a * dd, "homography": H0 @ T}
+        if dataclasses.is_dataclass(camera) and not isinstance(camera, type):
+            return dataclasses.replace(camera, **fields)
+        return SimpleNamespace(width=int(camera.width), height=int(camera.height), **fields)
+
+    if rms_px == 0:
+        return build(0.0)
+    # the error grows about linearly with alpha: a few secant steps
+    alpha, err = 1.0, reprojection_rms_px(camera, build(1.0))
+    for _ in range(8):
+        alpha *= rms_px / max(err, 1e-12)
+        err = reprojection_rms_px(camera, build(alpha))
+        if abs(err - rms_px) <= 0.01 * rms_px:
+            break
+    return build(alpha)
+
+
+# ------------------------------------------------------------------------------ the renderer
+
+JPEG_BLOCK = 8
+
+
+def _jpeg(image: np.ndarray, quality: int) -> np.ndarray:
+    ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise RuntimeError("OpenCV could not JPEG-encode a frame")
+    return cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+
+
+class RealisticRenderer:
+    """Renders realistic frames for one camera (module docstring).
+
+    ``model``: the camera that renders (the true one, calibration error included); ``profile``;
+    ``rng``: a generator for the static scene (gradient direction, hot spots); ``seed``: for the
+    per-frame noise streams.
+    """
+
+    def __init__(
+        self, model: CameraModel, profile: CameraProfile, rng: np.random.Generator, seed: int
+    ) -> None:
+        self.model = model
+        self.profile = p = profile
+        self.width, self.height = model.width, model.height
+        B = JPEG_BLOCK
+        self.H8 = -(-self.height // B)
+        self.W8 = -(-self.width // B)
+        self.Hp, self.Wp = self.H8 * B, self.W8 * B  # padded to whole blocks
+        vv, uu = np.mgrid[0 : self.Hp, 0 : self.Wp].astype(np.float32)
+        uu = np.minimum(uu, self.width - 1)  # padding replicates the edge (as JPEG does)
+        vv = np.minimum(vv, self.height - 1)
+        cx, cy = float(model.K[0, 2]), float(model.K[1, 2])
+        corners = np.array([[0, 0], [self.width - 1, 0], [0, self.height - 1]], np.float64)
+        corners = np.vstack([corners, [[self.width - 1, self.height - 1]]])
+        self.rho_corner = float(np.max(np.hypot(corners[:, 0] - cx, corners[:, 1] - cy)))
+        rho2 = ((uu - cx) ** 2 + (vv - cy) ** 2) / np.float32(self.rho_corner**2)
+        self.vignette_map = (1.0 - p.vignetting_at_corner * rho2).astype(np.float32)
+        # the window: a smooth ramp across the image from a random side
+        ang = rng.uniform(-math.pi, math.pi)
+        proj = (uu - 0.5 * self.width) * math.cos(ang) + (vv - 0.5 * self.height) * math.sin(ang)
+        extent = 0.5 * (abs(self.width * math.cos(ang)) + abs(self.height * math.sin(ang)))
+        ramp = np.clip(0.5 + 0.5 * proj / extent, 0.0, 1.0) ** 2
+        scene = p.dark_level_grey + p.ambient_window_grey * ramp
+        self.hot_spot_centres, hot = self._hot_spots(rng, uu, vv)
+        scene = scene + hot
+        self.ambient = np.clip(scene * self.vignette_map, 0.0, 255.0).astype(np.float32)
+        self.window_angle = ang
+        # per-frame streams
+        self._bank_rng = np.random.default_rng([seed, 7])
+        self._shot_rng = np.random.default_rng([seed, 8])
+        frames = p.noise_bank_frames
+        if frames > 0:  # fewer bank frames for large sensors (memory)
+            frames = max(2, min(frames, round(frames * 1310720 / (self.Hp * self.Wp))))
+        self.bank_frames = max(frames, 1)
+        self._z = self._shot_rng.standard_normal(1 << 20, dtype=np.float32)  # shot-noise bank
+        self._build_bank(fresh=p.noise_bank_frames == 0)
+
+    # ----------------------------------------------------------------------- static scene
+
+    def _hot_spots(
+        self, rng: np.random.Generator, uu: np.ndarray, vv: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(k, 2) pixel centres and the (Hp, Wp) grey levels of the static reflections: LED-like
+        saturated dots, a glare patch, a streak, a faint spot (in that order, cycling)."""
+        k = self.profile.hot_spots
+        img = np.zeros_like(uu)
+        if k == 0:
+            return np.zeros((0, 2)), img
+        m = 0.08
+        c = rng.uniform([m * self.width, m * self.height], [(1 - m) * self.width,
+                        (1 - m) * self.height], (k, 2))  # fmt: skip
+        kinds = [  # (sigma_u, sigma_v, peak exposure)
+            (1.1, 1.1, 8.0),  # a tiny specular dot: looks like an LED
+            (6.0, 6.0, 1.4),  # a glare patch
+            (1.1, 1.1, 5.0),
+            (14.0, 1.6, 2.0),  # a streak along an edge
+            (3.0, 3.0, 0.5),  # faint
+        ]
+        for i in range(k):
+            su, sv, peak = kinds[i % len(kinds)]
+            rot = rng.uniform(0, math.pi)
+            du, dv = uu - c[i, 0], vv - c[i, 1]
+            a = du * math.cos(rot) + dv * math.sin(rot)
+            b = -du * math.sin(rot) + dv * math.cos(rot)
+            r = int(4 * max(su, sv)) + 2
+            box = (np.abs(du) <= r) & (np.abs(dv) <= r)
+            e = peak * np.exp(-0.5 * ((a[box] / su) ** 2 + (b[box] / sv) ** 2))
+            img[box] += (255.0 * -np.expm1(-e)).astype(np.float32)
+        return c, img
+
+    def _noisy(self, rng: np.random.Generator) -> np.ndarray:
+        p = self.profile
+        sigma = np.sqrt(p.read_noise_grey**2 + p.shot_noise_grey2_per_grey * self.ambient)
+        img = rng.standard_normal(self.ambient.shape, dtype=np.float32)
+        img *= sigma.astype(np.float32)
+        img += self.ambient
+        np.clip(img, 0.0, 255.0, out=img)
+        img += np.float32(0.5)
+        return img.astype(np.uint8)
+
+    def _build_bank(self, fresh: bool) -> None:
+        """The bank: noisy background frames before (``pre``) and after (``post``) JPEG."""
+        n = 1 if fresh else self.bank_frames
+        self.fresh = fresh
+        self.pre = np.empty((n, self.Hp, self.Wp), np.uint8)
+        self.post = np.empty_like(self.pre)
+        for b in range(n):
+            self.pre[b] = self._noisy(self._bank_rng)
+            self.post[b] = self._compress(self.pre[b])
+
+    def _compress(self, image: np.ndarray) -> np.ndarray:
+        q = self.profile.jpeg_quality
+        return _jpeg(image, q) if q > 0 else image.copy()
+
+    # ----------------------------------------------------------------------- per frame
+
+    def render(
+        self,
+        uv: np.ndarray,
+        weight: np.ndarray,
+        gain: np.ndarray,
+        nominal: np.ndarray,
+        bloom_uv: np.ndarray,
+        bloom: np.ndarray,
+    ) -> np.ndarray:
+        """One frame. Spots: ``uv`` (S, m, 2) sub-exposure centres (pixels) of m spots,
+        ``weight`` (S, m) the fraction of the exposure each sub-exposure is lit (sums to the lit
+        fraction), ``gain`` (m,) peak core exposure, ``nominal`` (m,) the exposure that sets
+        the core's size (a dimmer LED makes a smaller saturated disc); ``bloom_uv`` (m, 2),
+        ``bloom`` (m,) the bloom's centre and peak exposure. Returns (H, W) uint8."""
+        p = self.profile
+        B = JPEG_BLOCK
+        rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
+        if self.fresh:
+            self.pre[0] = self._noisy(self._bank_rng)
+            self.post[0] = self._compress(self.pre[0])
+        frame = self.post.reshape(-1, self.H8, B, self.Wp)[rows, np.arange(self.H8)]
+        frame = frame.reshape(self.Hp, self.Wp)
+        m = gain.shape[0]
+        ok = np.all(np.isfinite(uv), axis=(0, 2)) & np.all(np.isfinite(bloom_uv), axis=1)
+        centre = np.where(ok[:, None], bloom_uv, 0.0)
+        ok &= (centre[:, 0] > -30) & (centre[:, 0] < self.width + 30)
+        ok &= (centre[:, 1] > -30) & (centre[:, 1] < self.height + 30)
+        if m == 0 or not ok.any():
+            return np.ascontiguousarray(frame[: self.height, : self.width])
+        uv, weight, gain, nominal = uv[:, ok], weight[:, ok], gain[ok], nominal[ok]
+        bloom_uv, bloom = bloom_uv[ok], bloom[ok]
+        m = gain.shape[0]
+        sigma = p.led_spot_radius_px / np.sqrt(
+            2.0 * np.log(np.maximum(nominal, 1.01 * math.log(2.0)) / math.log(2.0))
+        )
+        sb = p.bloom_sigma_px
+        floor = 4e-3  # exposure below which a spot's tail is cut (~1 grey level)
+        reach_core = float(np.max(sigma * np.sqrt(2 * np.log(np.maximum(gain, 1.0) / floor))))
+        spread = float(np.max(np.abs(uv - bloom_uv[None])))
+        Rc = int(math.ceil(reach_core + spread))
+        top = float(bloom.max()) if p.bloom_fraction > 0 else 0.0
+        Rb = int(math.ceil(sb * math.sqrt(2 * math.log(top / floor)))) if top > floor else 0
+        R = max(Rc, Rb)
+        base = np.rint(bloom_uv).astype(np.int64)  # (m, 2)
+        # the core: separable Gaussians, (m, S, P) profiles along u and v summed over the
+        # sub-exposures; (m, P(v), P(u)) patches
+        off = np.arange(-Rc, Rc + 1)
+        uvt = uv.transpose(1, 0, 2)
+        du = (base[:, None, 0, None] + off - uvt[:, :, 0, None]).astype(np.float32)
+        dv = (base[:, None, 1, None] + off - uvt[:, :, 1, None]).astype(np.float32)
+        s2 = (-0.5 / sigma**2).astype(np.float32)[:, None, None]
+        gu = np.exp(du * du * s2) * (weight.T * gain[:, None]).astype(np.float32)[:, :, None]
+        gv = np.exp(dv * dv * s2)
+        core = gv[:, 0, :, None] * gu[:, 0, None, :]
+        for k in range(1, gu.shape[1]):
+            core += gv[:, k, :, None] * gu[:, k, None, :]
+        patches = [(off, core)]
+        if Rb > 0:
+            offb = np.arange(-Rb, Rb + 1)
+            bu = (base[:, 0, None] + offb - bloom_uv[:, 0, None]).astype(np.float32)
+            bv = (base[:, 1, None] + offb - bloom_uv[:, 1, None]).astype(np.float32)
+            k = np.float32(-0.5 / (sb * sb))
+            hu = np.exp(bu * bu * k) * bloom.astype(np.float32)[:, None]
+            hv = np.exp(bv * bv * k)
+            patches.append((offb, hv[:, :, None] * hu[:, None, :]))
+        # the 8x8 blocks the spots touch
+        mask = np.zeros(self.H8 * self.W8, bool)
+        b0u, b1u = np.clip(base[:, 0] - R, 0, self.width - 1) // B, np.clip(
+            base[:, 0] + R, 0, self.width - 1) // B  # fmt: skip
+        b0v, b1v = np.clip(base[:, 1] - R, 0, self.height - 1) // B, np.clip(
+            base[:, 1] + R, 0, self.height - 1) // B  # fmt: skip
+        span = int(max((b1u - b0u).max(), (b1v - b0v).max())) + 1
+        k_ = np.arange(span)
+        bu_, bv_ = b0u[:, None] + k_, b0v[:, None] + k_
+        good = (bv_ <= b1v[:, None])[:, :, None] & (bu_ <= b1u[:, None])[:, None, :]
+        mask[(bv_[:, :, None] * self.W8 + bu_[:, None, :])[good]] = True
+        blocks = np.flatnonzero(mask)
+        nb = blocks.size
+        # every patch pixel's place in the touched blocks (pixels off the image go to a spare
+        # block past the end); exposures of overlapping spots add
+        slot = np.zeros(self.H8 * self.W8, np.int32)
+        slot[blocks] = np.arange(nb, dtype=np.int32) * (B * B)
+        where, values = [], []
+        for o, patch in patches:
+            pu, pv = (
+                (base[:, 0, None] + o).astype(np.int32),
+                (base[:, 1, None] + o).astype(np.int32),
+            )
+            pv_c, pu_c = np.clip(pv, 0, self.height - 1), np.clip(pu, 0, self.width - 1)
+            row = np.where((pv == pv_c), pv_c // B * self.W8, -(1 << 28))
+            col = np.where((pu == pu_c), pu_c // B, -(1 << 28))
+            block = row[:, :, None] + col[:, None, :]
+            spare = block < 0
+            idx = slot[np.where(spare, 0, block)]
+            idx += (pv_c % B * B)[:, :, None] + (pu_c % B)[:, None, :]
+            idx[spare] = nb * B * B
+            where.append(idx.ravel())
+            values.append(patch.ravel())
+        E = np.bincount(np.concatenate(where), np.concatenate(values), minlength=(nb + 1) * B * B)[
+            : nb * B * B
+        ].astype(np.float32)
+        by, bx = blocks // self.W8, blocks % self.W8
+        signal = np.float32(255.0) * -np.expm1(-E.reshape(nb, B, B))
+        pre = self.pre.reshape(-1, self.H8, B, self.W8, B)[rows[by], by, :, bx, :]
+        val = pre.astype(np.float32) + signal
+        if p.shot_noise_grey2_per_grey > 0:
+            z = self._shot_slice(signal.size).reshape(signal.shape)
+            val += np.sqrt(np.float32(p.shot_noise_grey2_per_grey) * signal) * z
+        np.clip(val, 0.0, 255.0, out=val)
+        val += np.float32(0.5)
+        blk = self._compress_blocks(val.astype(np.uint8))
+        frame.reshape(self.H8, B, self.W8, B)[by, :, bx, :] = blk
+        return np.ascontiguousarray(frame[: self.height, : self.width])
+
+    def _shot_slice(self, size: int) -> np.ndarray:
+        z = self._z
+        start = int(self._shot_rng.integers(0, z.size))
+        if start + size <= z.size:
+            return z[start : start + size]
+        return np.resize(np.roll(z, -start), size)
+
+    def _compress_blocks(self, blocks: np.ndarray) -> np.ndarray:
+        """JPEG round trip of (nb, 8, 8) blocks as a mosaic (each block as in the full frame)."""
+        if self.profile.jpeg_quality == 0:
+            return blocks
+        B = JPEG_BLOCK
+        nb = blocks.shape[0]
+        cols = min(nb, 64)
+        rows = -(-nb // cols)
+        tiles = np.zeros((rows * cols, B, B), np.uint8)
+        tiles[:nb] = blocks
+        mosaic = tiles.reshape(rows, cols, B, B).transpose(0, 2, 1, 3).reshape(rows * B, cols * B)
+        out = _jpeg(np.ascontiguousarray(mosaic), self.profile.jpeg_quality)
+        return out.reshape(rows, B, cols, B).transpose(0, 2, 1, 3).reshape(-1, B, B)[:nb]
