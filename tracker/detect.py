@@ -1,14 +1,32 @@
-"""LED blob detection: threshold, connected components, sub-pixel intensity-weighted centroids.
+"""LED blob detection: a local threshold over a background estimate, connected components of the
+sparse bright pixels, sub-pixel weighted centroids; blobs merged by bloom are split.
 
-One full-frame pass (``cv2.threshold``), one labelling pass (``cv2.connectedComponents``, which is
-several times faster than ``...WithStats``), then every statistic is computed only over the sparse
-set of bright pixels (``cv2.findNonZero``) with ``np.bincount`` over their labels: no per-blob
-Python loop, so a 1280x1024 frame with 300 LEDs takes ~1.5 ms on one core.
+A lab frame's background is not flat: light from a window is a gradient across the image,
+vignetting darkens the corners, reflections make hot spots. A fixed grey level cannot tell an
+LED from a bright background, so a pixel belongs to a blob when it stands out from the **local
+background** ``B``: its grey level ``I`` exceeds
 
-The centroid weight of a pixel is ``I - threshold`` (clipped at 0): a continuous function of the
-intensity, so the pixels that just cross the threshold add almost nothing and the truncation of the
-spot's tails biases the centroid by < 0.01 px for a symmetric spot (a weight of plain ``I`` would
-jump at the threshold and bias it by several hundredths).
+    level = B + max(threshold, relative_level * (255 - B))
+
+(the LEDs saturate the sensor; the relative term puts the level half way up what the background
+leaves of the sensor's range, above the bloom halo between two LEDs 15 mm apart).
+
+- **Background**: the frame shrunk to cells of ``background_cell`` pixels (their means, OpenCV
+  ``INTER_AREA``), a 3x3 minimum (an LED, its bloom or a small hot spot fills at most a couple
+  of cells, so the minimum over the neighbours is background) and a 3x3 mean; evaluated at a
+  pixel by bilinear interpolation. A :class:`BlobDetector` re-estimates it every
+  ``background_every`` frames (the scene's light changes slowly); :func:`detect_blobs` every call.
+- **Pixels**: one full-frame pass (``cv2.threshold`` at the lowest level anywhere) finds the
+  candidates (``cv2.findNonZero``); only these sparse pixels are compared with their local level.
+- **Components**: 8-connected components of the sparse pixels (neighbours found by sorted
+  search, ``scipy.sparse.csgraph.connected_components``): no full-frame labelling pass.
+- **Cores**: a component larger than ``split_area`` pixels (an LED is smaller) is looked at
+  again at ``split_level`` of the way from its level to its peak, and replaced by the cores
+  that leaves: LEDs whose blooms merged come apart, and an LED crossing a glare patch keeps its
+  own saturated core instead of a centroid dragged into the glare.
+- **Centroids**: weight of a pixel ``I - level`` (continuous: the pixels that just cross the
+  level add almost nothing, so truncating a spot's tails biases a symmetric spot's centroid by
+  < 0.01 px); all statistics by ``np.bincount`` over labels, no per-blob Python loop.
 
 Pixel convention (OpenCV, as ``tracker.camera_model``): pixel (row i, column j) has its centre at
 (u, v) = (j, i).
@@ -20,16 +38,23 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 
 @dataclass(frozen=True)
 class DetectorConfig:
     """Blob detection parameters (grey levels of an 8-bit mono frame, areas in pixels)."""
 
-    threshold: int = 60  # a pixel is part of a blob when its grey level is > threshold
+    threshold: int = 52  # excess over the local background of a blob pixel
+    relative_level: float = 0.0  # ... or this fraction of the range above the background
     min_area: int = 2  # smaller components are noise
     max_area: int = 600  # larger components are not an LED (glare, a lamp)
-    min_flux: float = 50.0  # sum of (I - threshold) over the blob; weaker blobs are noise
+    min_flux: float = 50.0  # sum of (I - level) over the blob; weaker blobs are noise
+    background_cell: int = 16  # pixels per side of a background cell
+    background_every: int = 8  # frames between background estimates (BlobDetector)
+    split_area: int = 30  # components larger than this are checked for merged cores
+    split_level: float = 0.7  # ... at this fraction of the way from their level to their peak
 
     def __post_init__(self) -> None:
         if not 0 <= self.threshold < 255:
@@ -38,16 +63,27 @@ class DetectorConfig:
             raise ValueError(
                 f"need 1 <= min_area <= max_area, got {self.min_area}, {self.max_area}"
             )
+        if not 0 <= self.relative_level < 1 or not 0 < self.split_level < 1:
+            raise ValueError("relative_level must be in [0, 1) and split_level in (0, 1)")
+        if self.background_cell < 2 or self.background_every < 1 or self.split_area < 2:
+            raise ValueError("need background_cell >= 2, background_every >= 1, split_area >= 2")
 
 
 @dataclass(frozen=True)
 class Blobs:
     """Blobs of one frame. ``uv`` (m, 2) float64 sub-pixel centroids (u right, v down, px);
-    ``area`` (m,) int64 pixels above threshold; ``flux`` (m,) float64 summed ``I - threshold``."""
+    ``area`` (m,) int64 pixels above the level; ``flux`` (m,) float64 summed ``I - level``;
+    ``cov`` (m, 3) float64 [uu, vv, uv] weighted second central moments (px^2): the blob's
+    extent (a round spot of radius r has uu = vv ~ r^2 / 4)."""
 
     uv: np.ndarray
     area: np.ndarray
     flux: np.ndarray
+    cov: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.cov is None:
+            object.__setattr__(self, "cov", np.zeros((self.uv.shape[0], 3)))
 
     def __len__(self) -> int:
         return int(self.uv.shape[0])
@@ -57,30 +93,192 @@ def empty_blobs() -> Blobs:
     return Blobs(np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros(0))
 
 
-def detect_blobs(image: np.ndarray, config: DetectorConfig | None = None) -> Blobs:
-    """Detect bright blobs in an 8-bit mono image (h, w) uint8; returns their centroids."""
-    cfg = config or DetectorConfig()
+def _check_image(image: np.ndarray) -> None:
     if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 2:
         raise ValueError(
             "image must be a 2-D uint8 array, got "
             f"{getattr(image, 'dtype', type(image).__name__)} {getattr(image, 'shape', '')}"
         )
-    _, binary = cv2.threshold(image, cfg.threshold, 255, cv2.THRESH_BINARY)
+
+
+def estimate_background(image: np.ndarray, cell: int) -> np.ndarray:
+    """(ceil(h / cell), ceil(w / cell)) float32 background grey level per cell (module
+    docstring): cell means, 3x3 minimum, 3x3 mean."""
+    h, w = image.shape
+    small = cv2.resize(image, (-(-w // cell), -(-h // cell)), interpolation=cv2.INTER_AREA).astype(
+        np.float32
+    )
+    kernel = np.ones((3, 3), np.uint8)
+    small = cv2.erode(small, kernel, borderType=cv2.BORDER_REPLICATE)
+    return cv2.blur(small, (3, 3), borderType=cv2.BORDER_REPLICATE)
+
+
+def _background_at(bg: np.ndarray, cell: int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear interpolation of the cell grid ``bg`` at pixels (x, y); cell centres at
+    ``(k + 0.5) cell - 0.5``."""
+    gy, gx = bg.shape
+    fx = np.clip((x + 0.5) / cell - 0.5, 0.0, gx - 1.0)
+    fy = np.clip((y + 0.5) / cell - 0.5, 0.0, gy - 1.0)
+    x0 = np.minimum(fx.astype(np.int64), gx - 2) if gx > 1 else np.zeros(x.size, np.int64)
+    y0 = np.minimum(fy.astype(np.int64), gy - 2) if gy > 1 else np.zeros(y.size, np.int64)
+    ax, ay = fx - x0, fy - y0
+    x1, y1 = np.minimum(x0 + 1, gx - 1), np.minimum(y0 + 1, gy - 1)
+    top = bg[y0, x0] * (1 - ax) + bg[y0, x1] * ax
+    bottom = bg[y1, x0] * (1 - ax) + bg[y1, x1] * ax
+    return top * (1 - ay) + bottom * ay
+
+
+def _components(idx: np.ndarray, x: np.ndarray, width: int) -> tuple[int, np.ndarray]:
+    """8-connected components of the pixels at sorted linear indices ``idx`` (row-major, image
+    ``width``) with columns ``x``: (count, (k,) labels)."""
+    k = idx.size
+    if k == 0:
+        return 0, np.zeros(0, np.int64)
+    rows, cols = [], []
+    for off, ok in (
+        (1, x < width - 1),
+        (width - 1, x > 0),
+        (width, None),
+        (width + 1, x < width - 1),
+    ):
+        j = np.searchsorted(idx, idx + off)
+        j = np.minimum(j, k - 1)
+        hit = idx[j] == idx + off
+        if ok is not None:
+            hit &= ok
+        src = np.flatnonzero(hit)
+        rows.append(src)
+        cols.append(j[src])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    graph = coo_matrix((np.ones(r.size, np.int8), (r, c)), shape=(k, k))
+    return connected_components(graph, directed=False)
+
+
+def _stats(
+    label: np.ndarray, count: int, x: np.ndarray, y: np.ndarray, w: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """Per label: area, flux, and the weighted sums of x, y, x^2, y^2, xy."""
+    area = np.bincount(label, minlength=count)
+    sums = [np.bincount(label, weights=w * f, minlength=count) for f in (1.0, x, y)]
+    wx, wy = w * x, w * y
+    sums += [np.bincount(label, weights=g, minlength=count) for g in (wx * x, wy * y, wx * y)]
+    return (area, *sums)
+
+
+def detect_with_background(image: np.ndarray, bg: np.ndarray, cfg: DetectorConfig) -> Blobs:
+    """Blobs of ``image`` (h, w) uint8 over the background cells ``bg``
+    (:func:`estimate_background`)."""
+    h, w = image.shape
+    headroom = 255.0 - bg
+    level_cells = bg + np.maximum(float(cfg.threshold), cfg.relative_level * headroom)
+    lowest = int(np.floor(level_cells.min()))
+    if lowest >= 255:
+        return empty_blobs()
+    _, binary = cv2.threshold(image, lowest, 255, cv2.THRESH_BINARY)
     pts = cv2.findNonZero(binary)
     if pts is None:
         return empty_blobs()
-    n_labels, labels = cv2.connectedComponents(binary, connectivity=8, ltype=cv2.CV_32S)
     xy = pts.reshape(-1, 2)
-    x = xy[:, 0]
-    y = xy[:, 1]
-    lab = labels[y, x]
-    w = image[y, x].astype(np.float64) - cfg.threshold
-    area = np.bincount(lab, minlength=n_labels)
-    flux = np.bincount(lab, weights=w, minlength=n_labels)
-    sx = np.bincount(lab, weights=w * x, minlength=n_labels)
-    sy = np.bincount(lab, weights=w * y, minlength=n_labels)
-    keep = (area >= cfg.min_area) & (area <= cfg.max_area) & (flux >= cfg.min_flux)
-    keep[0] = False  # label 0 is the background
-    f = flux[keep]
-    uv = np.stack([sx[keep] / f, sy[keep] / f], axis=1)
-    return Blobs(uv, area[keep].astype(np.int64), f)
+    x = xy[:, 0].astype(np.int64)
+    y = xy[:, 1].astype(np.int64)
+    value = image[y, x].astype(np.float64)
+    back = _background_at(bg, cfg.background_cell, x.astype(np.float64), y.astype(np.float64))
+    level = back + np.maximum(float(cfg.threshold), cfg.relative_level * (255.0 - back))
+    keep = value > level
+    x, y, value, level, back = x[keep], y[keep], value[keep], level[keep], back[keep]
+    if x.size == 0:
+        return empty_blobs()
+    idx = y * w + x
+    order = np.argsort(idx, kind="stable")  # findNonZero is row-major already: cheap
+    x, y, value, level, back, idx = (a[order] for a in (x, y, value, level, back, idx))
+    count, label = _components(idx, x, w)
+    wgt = value - level
+    stats = _stats(label, count, x, y, wgt)
+    # components larger than an LED: their cores (bloom between LEDs, an LED by a hot spot)
+    big = np.flatnonzero(stats[0] > cfg.split_area)
+    if big.size:
+        stats = _split(big, label, count, x, y, value, level, idx, w, cfg, stats)
+    area, flux, sx, sy, sxx, syy, sxy = stats
+    ok = (area >= cfg.min_area) & (area <= cfg.max_area) & (flux >= cfg.min_flux)
+    f = flux[ok]
+    u, v = sx[ok] / f, sy[ok] / f
+    cov = np.stack([sxx[ok] / f - u * u, syy[ok] / f - v * v, sxy[ok] / f - u * v], axis=1)
+    return Blobs(np.stack([u, v], axis=1), area[ok].astype(np.int64), f, cov)
+
+
+def _split(
+    big: np.ndarray,
+    label: np.ndarray,
+    count: int,
+    x: np.ndarray,
+    y: np.ndarray,
+    value: np.ndarray,
+    level: np.ndarray,
+    idx: np.ndarray,
+    width: int,
+    cfg: DetectorConfig,
+    stats: tuple[np.ndarray, ...],
+) -> tuple[np.ndarray, ...]:
+    """Re-label the pixels of the components ``big`` at their split level and replace them by
+    their cores (statistics over the pixels above the split level, weights
+    ``I - split level``)."""
+    peak = np.zeros(count)
+    np.maximum.at(peak, label, value)
+    in_big = np.zeros(count, bool)
+    in_big[big] = True
+    sel = np.flatnonzero(in_big[label])
+    split_at = level[sel] + cfg.split_level * (peak[label[sel]] - level[sel])
+    core = sel[value[sel] > split_at]
+    if core.size == 0:
+        return stats
+    n_core, core_label = _components(idx[core], x[core], width)
+    parent = label[core]
+    # cores per parent component
+    first_parent = np.zeros(n_core, np.int64)
+    first_parent[core_label] = parent
+    cores_of = np.bincount(first_parent, minlength=count)
+    splits = cores_of >= 2
+    if not splits.any():
+        return stats
+    use = splits[parent]
+    wgt = value[core[use]] - split_at[np.searchsorted(sel, core[use])]
+    sub = core_label[use]
+    cores = _stats(sub, n_core, x[core[use]], y[core[use]], wgt)
+    keep_sub = np.zeros(n_core, bool)
+    keep_sub[np.unique(sub)] = True
+    whole = ~splits
+    return tuple(np.concatenate([a[whole], b[keep_sub]]) for a, b in zip(stats, cores, strict=True))
+
+
+def detect_blobs(image: np.ndarray, config: DetectorConfig | None = None) -> Blobs:
+    """Detect bright blobs in an 8-bit mono image (h, w) uint8; returns their centroids. The
+    background is estimated from this image (a :class:`BlobDetector` reuses it over frames)."""
+    cfg = config or DetectorConfig()
+    _check_image(image)
+    return detect_with_background(image, estimate_background(image, cfg.background_cell), cfg)
+
+
+class BlobDetector:
+    """Blob detection over a stream of frames: the background estimate is refreshed every
+    ``config.background_every`` frames (and whenever the image size changes)."""
+
+    def __init__(self, config: DetectorConfig | None = None) -> None:
+        self.config = config or DetectorConfig()
+        self.background: np.ndarray | None = None
+        self._age = 0
+        self._shape: tuple[int, int] | None = None
+
+    def __call__(self, image: np.ndarray) -> Blobs:
+        _check_image(image)
+        cfg = self.config
+        if (
+            self.background is None
+            or self._shape != image.shape
+            or self._age >= cfg.background_every
+        ):
+            self.background = estimate_background(image, cfg.background_cell)
+            self._shape = image.shape
+            self._age = 0
+        self._age += 1
+        return detect_with_background(image, self.background, cfg)

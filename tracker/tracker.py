@@ -1,9 +1,11 @@
-"""The tracker: frames in, robot poses with locked IDs out (DESIGN 5).
+"""The tracker: frames in, robot poses with locked IDs out (docs/architecture.md section 5).
 
-Per frame: validate the image, detect blobs (``tracker.detect``), map their centroids to arena
-metres (``CameraModel``: undistortion, inverse homography), pair R/F with C and associate them to
-tracks (``tracker.tracks``), feed every track's C sample to the ID decoder (``tracker.decode``)
-and report one row per known robot.
+Per frame: validate the image, detect blobs (``tracker.detect``: local threshold over the
+background, merged blobs split), map their centroids to arena metres (``CameraModel``:
+undistortion, inverse homography), flag the blobs on learned static hot spots
+(``tracker.hotspots``), pair R/F with C and associate them to tracks (``tracker.tracks``), feed
+every track's C sample to the ID decoder (``tracker.decode``) and report one row per known robot,
+plus the robot-shaped detections that have no verified ID (``TrackedPoses.anonymous``).
 """
 
 from __future__ import annotations
@@ -17,10 +19,11 @@ import numpy as np
 
 from tracker.camera_model import CameraModel, apply_homography
 from tracker.decode import CodeDecoder, DecoderConfig
-from tracker.detect import DetectorConfig, detect_blobs
+from tracker.detect import BlobDetector, DetectorConfig
 from tracker.frames import Frame, FrameError, validate_frame
+from tracker.hotspots import HotSpotConfig, HotSpots
 from tracker.ledcode import validate_codebook
-from tracker.tracks import TrackConfig, TrackManager
+from tracker.tracks import TrackConfig, TrackManager, wrap_angle
 
 log = logging.getLogger(__name__)
 
@@ -29,13 +32,32 @@ log = logging.getLogger(__name__)
 class TrackedPoses:
     """The tracker's output for one frame.
 
-    ``frame`` index, ``stamp`` (s); per row: ``ids`` (k,) int64 robot id (-1 for a track whose ID
-    is not locked yet), ``poses`` (k, 3) float64 [x, y, theta] arena metres / radians (theta in
-    (-pi, pi]), ``age`` (k,) s since the robot was last seen (0 = seen in this frame), ``valid``
-    (k,) seen now or coasting within the limit (False: lost, pose = last known), ``locked`` (k,)
-    the ID is locked and verified: only these rows may be used as that robot's pose.
+    ``frame`` index, ``stamp`` (s, the frame's stamp as given). Per row: ``ids`` (k,) int64 robot
+    id (-1 for a track whose ID is not locked yet), ``poses`` (k, 3) float64 [x, y, theta] arena
+    metres / radians (theta in (-pi, pi]), ``age``, ``valid``, ``locked`` (k,):
+
+    - ``age`` (s): this frame's stamp minus the stamp of the last frame in which the robot was
+      *detected* (its R/F pair matched to its track). ``age == 0`` exactly when it was detected
+      in this frame: the pose is this frame's measurement. ``age > 0``: it was not detected in
+      this frame (occluded, out of view, a bad frame; a dropped frame simply never arrives, so
+      the next frame's age grows by the gap): the pose is a *coast*, the track's prediction to
+      this stamp along its arc (constant speed and turn rate) while ``valid``, else the last
+      detected pose.
+    - ``valid``: the robot is on a live track, detected now or coasting for at most the track's
+      ``max_coast`` (0.5 s by default) since its last detection. False: the track is lost and the
+      pose is where the robot was last detected.
+    - ``locked``: the row's ID is locked and verified (not in doubt after a contradicting code
+      sample): only these rows may be used as that robot's pose. A coasting track stays locked.
+
     Rows: every fleet robot that has been locked at least once (fleet order), then the tracks
-    still decoding their ID."""
+    still decoding their ID (``ids`` -1, ``valid`` True).
+
+    ``anonymous`` (a, 3) float64 [x, y, theta]: robot-shaped detections of *this frame* without a
+    verified ID -- tracks still decoding, locked tracks whose ID is in doubt, and R/F pairs
+    (36 mm apart) that no track took and that are not on learned hot spots (one per robot: pairs
+    within a robot radius of a track or of each other are merged). theta is the heading when
+    the C LED told front from back, else the R/F axis (front/back unknown). The glue publishes
+    them as obstacles so that a robot just put down is avoided before its ID is known."""
 
     frame: int
     stamp: float
@@ -44,6 +66,7 @@ class TrackedPoses:
     age: np.ndarray
     valid: np.ndarray
     locked: np.ndarray
+    anonymous: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def published(self) -> tuple[np.ndarray, np.ndarray]:
         """(ids (j,), poses (j, 3)) of the rows with a locked ID."""
@@ -56,6 +79,7 @@ class TrackerCounters:
     skipped_frames: int = 0  # bad frames: wrong size/type, unreadable, stamp going backwards
     blobs: int = 0  # blobs detected, all frames
     stray_blobs: int = 0  # blobs that belonged to no tracked robot
+    hot_blobs: int = 0  # blobs on learned static hot spots (a subset of the strays, mostly)
     swaps_repaired: int = 0  # tracks whose locked ID was corrected to another robot's
     skip_reasons: list[str] = field(default_factory=list)  # the last few reasons
 
@@ -79,6 +103,7 @@ class Tracker:
         detector: DetectorConfig | None = None,
         tracks: TrackConfig | None = None,
         decoder: DecoderConfig | None = None,
+        hot_spots: HotSpotConfig | None = None,
     ) -> None:
         if len(codes) != len(ids) or len(ids) == 0:
             raise ValueError(f"need one code per id, got {len(codes)} codes, {len(ids)} ids")
@@ -88,7 +113,9 @@ class Tracker:
         self.model = camera_model
         self.ids = np.asarray(ids, dtype=np.int64)
         self.detector = detector or DetectorConfig()
+        self.detect = BlobDetector(self.detector)
         self.tracks = TrackManager(tracks)
+        self.hot_spots = HotSpots(hot_spots)
         self.decoder = CodeDecoder(
             list(codes), bit_period, 1.0 / fps, decoder, self.tracks.capacity
         )
@@ -144,20 +171,73 @@ class Tracker:
         if image is None:
             xy = np.zeros((0, 2))
         else:
-            blobs = detect_blobs(image, self.detector)
+            blobs = self.detect(image)
             self.counters.frames += 1
             self.counters.blobs += len(blobs)
             xy = self._to_arena(blobs.uv)
-        samples, born, lost, used = self.tracks.step(stamp, xy)
+        hot = self.hot_spots.match(xy)
+        samples, born, lost, used = self.tracks.step(stamp, xy, hot, self.hot_spots.in_zone)
         if image is not None:
             self.counters.stray_blobs += int((~used).sum())
+            self.counters.hot_blobs += int(hot.sum())
+            pairs = self.tracks.pairs
+            robot_end = np.zeros(xy.shape[0], dtype=bool)
+            if len(pairs):
+                with_c = (pairs.c_a >= 0) | (pairs.c_b >= 0)
+                robot_end[pairs.ends[with_c].ravel()] = True
+            self.hot_spots.update(stamp, xy, ~used, robot_end, self._arena_cov(blobs, ~used))
         self._retire(lost)
         if self.decoder.capacity < self.tracks.capacity:
             self.decoder.grow(self.tracks.capacity)
         self.decoder.reset(born)
         self.decoder.push(stamp, samples, self.tracks.alive)
         self.counters.swaps_repaired = self.decoder.repairs
-        return self._report(index, stamp)
+        return self._report(index, stamp, self._anonymous(used) if image is not None else None)
+
+    def _anonymous(self, used: np.ndarray) -> np.ndarray:
+        """(a, 3) robot-shaped detections of this frame without a verified ID (TrackedPoses)."""
+        tr, cfg = self.tracks, self.tracks.cfg
+        seen = tr.seen[: tr.capacity] & tr.alive
+        pub = self.decoder.published()[: tr.capacity]
+        doubt = np.flatnonzero(seen & ~pub)
+        rows = [np.column_stack([tr.pos[doubt], tr.theta[doubt]])]
+        pairs = tr.pairs
+        if len(pairs):
+            free = (tr.pair_slot < 0) & ~pairs.hot_end & ~used[pairs.ends].any(axis=1)
+            cand = np.flatnonzero(free)
+            if cand.size:
+                # C-confirmed pairs first; one per robot
+                cand = cand[np.argsort(pairs.c_side[cand] == 0, kind="stable")]
+                mid = pairs.mid[cand]
+                r = cfg.birth_clearance
+                d = np.linalg.norm(mid[:, None] - mid[None], axis=2)
+                dup = np.tril(d < r, k=-1).any(axis=1)
+                near = np.zeros(cand.size, dtype=bool)
+                if seen.any():
+                    dt = np.linalg.norm(mid[:, None] - tr.pos[seen][None], axis=2)
+                    near = (dt < r).any(axis=1)
+                cand = cand[~dup & ~near]
+                theta = wrap_angle(pairs.axis[cand] + np.where(pairs.c_side[cand] == -1, np.pi, 0))
+                rows.append(np.column_stack([pairs.mid[cand], theta]))
+        return np.concatenate(rows)
+
+    def _arena_cov(self, blobs: Any, which: np.ndarray) -> np.ndarray:
+        """(m, 3) [xx, yy, xy] extents in m^2 of the blobs ``which`` (others 0): the pixel
+        moments through the local Jacobian of the pixel -> arena mapping."""
+        out = np.zeros((len(blobs), 3))
+        sel = np.flatnonzero(which)
+        if sel.size == 0:
+            return out
+        uv = blobs.uv[sel]
+        h = 0.5
+        du = self._to_arena(uv + [h, 0.0]) - self._to_arena(uv - [h, 0.0])
+        dv = self._to_arena(uv + [0.0, h]) - self._to_arena(uv - [0.0, h])
+        J = np.stack([du, dv], axis=2) / (2 * h)  # (s, 2 xy, 2 uv)
+        c = blobs.cov[sel]
+        S = np.stack([np.stack([c[:, 0], c[:, 2]], 1), np.stack([c[:, 2], c[:, 1]], 1)], 1)
+        A = J @ S @ J.transpose(0, 2, 1)
+        out[sel] = np.stack([A[:, 0, 0], A[:, 1, 1], A[:, 0, 1]], axis=1)
+        return out
 
     def _to_arena(self, uv: np.ndarray) -> np.ndarray:
         if uv.shape[0] == 0:
@@ -180,7 +260,9 @@ class Tracker:
         self.last_seen[code[has]] = self.tracks.t_seen[lost[has]]
         self.decoder.reset(lost)
 
-    def _report(self, index: int, stamp: float) -> TrackedPoses:
+    def _report(
+        self, index: int, stamp: float, anonymous: np.ndarray | None = None
+    ) -> TrackedPoses:
         tr, dec = self.tracks, self.decoder
         alive = tr.alive
         pos, theta = tr.predict(stamp)
@@ -212,4 +294,6 @@ class Tracker:
         ages = np.concatenate([np.maximum(r_age, 0.0), np.maximum(age[pending], 0.0)])
         valid = np.concatenate([on_track, np.ones(pending.size, dtype=bool)])
         locked = np.concatenate([r_locked, np.zeros(pending.size, dtype=bool)])
-        return TrackedPoses(int(index), float(stamp), ids, poses, ages, valid, locked)
+        if anonymous is None:
+            anonymous = np.zeros((0, 3))
+        return TrackedPoses(int(index), float(stamp), ids, poses, ages, valid, locked, anonymous)

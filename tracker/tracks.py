@@ -18,6 +18,7 @@ coast and are dropped after ``max_coast`` seconds; unmatched pairs with C start 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,7 @@ class TrackConfig:
     max_coast: float = 0.5  # a track unseen for longer is lost
     smoothing: float = 0.5  # weight of the newest velocity / turn-rate measurement
     birth_clearance: float = 0.05  # no new track this close to an existing one
+    hot_coast: float = 0.2  # a track on a hot spot coasts this long before it takes the pair
 
     def __post_init__(self) -> None:
         if not 0 < self.spacing_tolerance < self.led_spacing:
@@ -59,40 +61,54 @@ class Pairs:
     """R/F candidates of one frame. ``ends`` (k, 2) blob indices (a, b); ``mid`` (k, 2) midpoints
     (m); ``axis`` (k,) direction a -> b (rad); ``c_side`` (k,) +1 C beside a (a is R, heading =
     axis), -1 C beside b (heading = axis + pi), 0 no C (or C on both sides: ambiguous);
-    ``c_blob`` (k,) the C blob index or -1."""
+    ``c_blob`` (k,) the C blob index or -1. ``c_a``/``c_b`` (k,) the blob where C would be if
+    a / b were R, or -1; ``hot_a``/``hot_b`` (k,) that place holds a learned hot spot (nothing
+    can be said about C there); ``hot_end`` (k,) an end of the pair is a hot-spot blob."""
 
     ends: np.ndarray
     mid: np.ndarray
     axis: np.ndarray
     c_side: np.ndarray
     c_blob: np.ndarray
+    c_a: np.ndarray
+    c_b: np.ndarray
+    hot_a: np.ndarray
+    hot_b: np.ndarray
+    hot_end: np.ndarray
 
     def __len__(self) -> int:
         return int(self.ends.shape[0])
 
 
-def find_pairs(xy: np.ndarray, cfg: TrackConfig) -> Pairs:
-    """All R/F candidate pairs among blobs at arena positions ``xy`` (m, 2) metres."""
-    empty = Pairs(
-        np.zeros((0, 2), np.int64),
-        np.zeros((0, 2)),
-        np.zeros(0),
-        np.zeros(0, np.int64),
-        np.zeros(0, np.int64),
-    )
+def _no_pairs() -> Pairs:
+    i = np.zeros(0, np.int64)
+    b = np.zeros(0, bool)
+    return Pairs(np.zeros((0, 2), np.int64), np.zeros((0, 2)), np.zeros(0), i, i, i, i, b, b, b)
+
+
+def find_pairs(
+    xy: np.ndarray,
+    cfg: TrackConfig,
+    hot: np.ndarray | None = None,
+    in_hot_zone: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> Pairs:
+    """All R/F candidate pairs among blobs at arena positions ``xy`` (m, 2) metres; ``hot`` (m,)
+    bool marks blobs on learned hot spots, ``in_hot_zone`` tells which places (p, 2) lie in a
+    hot spot's zone (``tracker.hotspots``): C cannot be read there."""
     m = xy.shape[0]
     if m < 2:
-        return empty
+        return _no_pairs()
+    hot = np.zeros(m, bool) if hot is None else np.asarray(hot, bool)
     tree = cKDTree(xy)
     ends = tree.query_pairs(cfg.led_spacing + cfg.spacing_tolerance, output_type="ndarray")
     if ends.shape[0] == 0:
-        return empty
+        return _no_pairs()
     a, b = xy[ends[:, 0]], xy[ends[:, 1]]
     d = np.linalg.norm(b - a, axis=1)
     keep = np.abs(d - cfg.led_spacing) <= cfg.spacing_tolerance
     ends, a, b, d = ends[keep], a[keep], b[keep], d[keep]
     if ends.shape[0] == 0:
-        return empty
+        return _no_pairs()
     u = (b - a) / d[:, None]
     left = np.stack([-u[:, 1], u[:, 0]], axis=1)
     # C beside a when a is R (left of a->b), beside b when b is R (left of b->a = right of a->b)
@@ -100,11 +116,29 @@ def find_pairs(xy: np.ndarray, cfg: TrackConfig) -> Pairs:
     dist, idx = tree.query(expect, distance_upper_bound=cfg.c_tolerance)
     k = ends.shape[0]
     found = np.isfinite(dist)
+    idx = np.where(found, idx, 0)
+    on_hot = found & hot[idx]
+    if in_hot_zone is not None:
+        on_hot |= in_hot_zone(expect)
+    found &= ~on_hot
     at_a, at_b = found[:k], found[k:]
+    c_a = np.where(at_a, idx[:k], -1).astype(np.int64)
+    c_b = np.where(at_b, idx[k:], -1).astype(np.int64)
     c_side = np.where(at_a & ~at_b, 1, np.where(at_b & ~at_a, -1, 0)).astype(np.int64)
-    c_blob = np.where(c_side == 1, idx[:k], np.where(c_side == -1, idx[k:], -1)).astype(np.int64)
+    c_blob = np.where(c_side == 1, c_a, np.where(c_side == -1, c_b, -1)).astype(np.int64)
     axis = np.arctan2(u[:, 1], u[:, 0])
-    return Pairs(ends.astype(np.int64), 0.5 * (a + b), axis, c_side, c_blob)
+    return Pairs(
+        ends.astype(np.int64),
+        0.5 * (a + b),
+        axis,
+        c_side,
+        c_blob,
+        c_a,
+        c_b,
+        on_hot[:k],
+        on_hot[k:],
+        hot[ends].any(axis=1),
+    )
 
 
 class TrackManager:
@@ -114,6 +148,10 @@ class TrackManager:
     def __init__(self, config: TrackConfig | None = None, capacity: int = 16) -> None:
         self.cfg = config or TrackConfig()
         self._alloc(capacity)
+        self.pairs = _no_pairs()
+        self.pair_slot = np.zeros(0, dtype=np.int64)
+        self.seen = np.zeros(capacity, dtype=bool)
+        self._born_pairs = np.zeros(0, dtype=np.int64)
 
     def _alloc(self, capacity: int) -> None:
         self.capacity = capacity
@@ -145,15 +183,25 @@ class TrackManager:
         return pos, wrap_angle(self.theta + self.omega * dt)
 
     def step(
-        self, t: float, xy: np.ndarray
+        self,
+        t: float,
+        xy: np.ndarray,
+        hot: np.ndarray | None = None,
+        in_hot_zone: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Process one frame's blobs ``xy`` (m, 2) arena metres at time ``t`` (s).
+        """Process one frame's blobs ``xy`` (m, 2) arena metres at time ``t`` (s); ``hot`` (m,)
+        bool blobs on learned hot spots (never start a track), ``in_hot_zone`` the places where C
+        cannot be read (:func:`find_pairs`).
 
-        Returns ``samples`` (capacity,) int8 C samples for the decoder (1 on, 0 off, -1 not seen),
-        ``born`` slots started this frame, ``lost`` slots dropped this frame, ``used`` (m,) bool
-        blobs that belong to a tracked robot."""
+        Returns ``samples`` (capacity,) int8 C samples for the decoder (1 on, 0 off, -1 not seen
+        or unknown), ``born`` slots started this frame, ``lost`` slots dropped this frame,
+        ``used`` (m,) bool blobs that belong to a tracked robot. The frame's pairs stay in
+        ``pairs``, the slot each one was matched to (or -1) in ``pair_slot``; ``seen`` (capacity,)
+        bool marks the slots matched in this frame."""
         cfg = self.cfg
-        pairs = find_pairs(xy, cfg)
+        pairs = find_pairs(xy, cfg, hot, in_hot_zone)
+        self.pairs = pairs
+        self.pair_slot = np.full(len(pairs), -1, dtype=np.int64)
         samples = np.full(self.capacity, -1, dtype=np.int8)
         used = np.zeros(xy.shape[0], dtype=bool)
         live = np.flatnonzero(self.alive)
@@ -183,6 +231,7 @@ class TrackManager:
             slots = live[rows]
             self._update(slots, pairs, cols, t, pred_theta[slots], samples, used)
             matched_pairs[cols] = True
+            self.pair_slot[cols] = slots
         # unmatched tracks coast; drop the ones unseen for too long
         lost = np.flatnonzero(self.alive & (t - self.t_seen > cfg.max_coast))
         born = self._births(pairs, matched_pairs, used, t)  # (lost slots are not reused yet)
@@ -190,6 +239,8 @@ class TrackManager:
         if samples.size < self.capacity:  # the slots grew for the births
             samples = np.concatenate([samples, np.full(self.capacity - samples.size, -1, np.int8)])
         samples[born] = 1  # a track is born from a pair with C lit
+        self.pair_slot[self._born_pairs] = born
+        self.seen = self.alive & (self.t_seen == t)  # detected now (not coasting on a hot spot)
         return samples, born, lost, used
 
     def _update(
@@ -204,10 +255,30 @@ class TrackManager:
     ) -> None:
         cfg = self.cfg
         axis = pairs.axis[cols]
-        side = pairs.c_side[cols]
-        # front/back: C when it is lit, else the end that keeps the heading continuous
+        # front/back: the end that keeps the heading continuous, unless C is seen only beside
+        # the other end (the track had it backwards). The C sample is read on the side the
+        # heading puts it: on, off, or unknown (a hot spot there); a blob on the other side is
+        # a stray, not the C LED.
         cont = np.where(np.abs(wrap_angle(axis - pred_theta)) <= np.pi / 2, 1, -1)
-        orient = np.where(side != 0, side, cont)
+        c_a, c_b = pairs.c_a[cols], pairs.c_b[cols]
+        h_a, h_b = pairs.hot_a[cols], pairs.hot_b[cols]
+        c_cont = np.where(cont == 1, c_a, c_b)
+        h_cont = np.where(cont == 1, h_a, h_b)
+        c_other = np.where(cont == 1, c_b, c_a)
+        flip = (c_cont < 0) & ~h_cont & (c_other >= 0)
+        orient = np.where(flip, -cont, cont)
+        c_used = np.where(flip, c_other, c_cont)
+        sample = np.where(c_used >= 0, 1, np.where(h_cont & ~flip, -1, 0)).astype(np.int8)
+        # an end on a hot spot: the LED merged with the reflection and its centroid is off.
+        # The track keeps the pair (no new track there) but coasts, reading no C, until it has
+        # coasted ``hot_coast``: then the measurement is better than the prediction.
+        hot = pairs.hot_end[cols]
+        sample[hot] = -1
+        update = ~hot | (t - self.t_seen[slots] > cfg.hot_coast)
+        used[pairs.ends[cols].ravel()] = True
+        used[c_used[c_used >= 0]] = True
+        samples[slots] = sample
+        slots, cols, orient, axis = slots[update], cols[update], orient[update], axis[update]
         theta = wrap_angle(axis + np.where(orient == 1, 0.0, np.pi))
         mid = pairs.mid[cols]
         dt = np.maximum(t - self.t_seen[slots], 1e-6)
@@ -219,14 +290,14 @@ class TrackManager:
         self.pos[slots] = mid
         self.theta[slots] = theta
         self.t_seen[slots] = t
-        samples[slots] = (side != 0).astype(np.int8)
-        used[pairs.ends[cols].ravel()] = True
-        c = pairs.c_blob[cols]
-        used[c[c >= 0]] = True
 
     def _births(self, pairs: Pairs, matched: np.ndarray, used: np.ndarray, t: float) -> np.ndarray:
         cfg = self.cfg
-        cand = np.flatnonzero(~matched & (pairs.c_side != 0)) if len(pairs) else np.zeros(0, int)
+        if len(pairs):
+            clean = ~pairs.hot_end & ~pairs.hot_a & ~pairs.hot_b
+            cand = np.flatnonzero(~matched & (pairs.c_side != 0) & clean)
+        else:
+            cand = np.zeros(0, np.int64)
         if cand.size:
             free = ~used[pairs.ends[cand]].any(axis=1) & ~used[pairs.c_blob[cand]]
             cand = cand[free]

@@ -1,0 +1,161 @@
+"""Static hot spots: reflections the camera sees in the background, learned and then ignored.
+
+A reflection of a lamp or a window on the arena floor is a bright blob like an LED, but it never
+moves and never blinks. A blob that belongs to no tracked robot (a *stray*) and sits at the same
+place (within ``radius``) in at least ``presence`` of the frames for ``learn_time`` seconds is
+learned as a hot spot, with its extent (the blob's second moments, an ellipse: a glare patch or a
+streak is larger than an LED). Its *zone* is that ellipse grown by ``reach`` standard deviations
+plus an LED's radius (``led_margin``): an LED inside it merges with the reflection. From then on a
+blob in a zone is flagged *hot*: it never starts a track, never makes an anonymous robot, and the
+C LED cannot be read in a zone (its sample is unknown, an erasure for the decoder) -- but a
+tracked robot driving over the spot keeps its track.
+
+A robot standing still is not learned: its R and F blobs are ends of an R/F pair with a C LED
+beside one of them, and every codeword lights C at least every 4 bits, so those blobs never stay
+strays long enough (any blob at the end of such a pair restarts its count). A hot spot not seen
+for ``forget_time`` is forgotten (the lamp was switched off, a robot parked on it).
+
+All positions in arena metres; vectorised over blobs and spots (a k-d tree per frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class HotSpotConfig:
+    """Learning parameters (metres, seconds, fraction)."""
+
+    radius: float = 0.0015  # a blob this close to a spot is the same spot
+    reach: float = 2.2  # zone: standard deviations of the spot's extent ...
+    led_margin: float = 0.005  # ... plus this (an LED blob's radius and a little)
+    learn_time: float = 2.0  # a stray spot present this long is learned
+    presence: float = 0.8  # ... in at least this fraction of the frames
+    forget_time: float = 1.0  # a spot (candidate or learned) unseen this long is forgotten
+    max_spots: int = 4096  # candidates kept at most (the oldest are dropped first)
+
+    def __post_init__(self) -> None:
+        if not (self.radius > 0 and self.learn_time > 0 and self.forget_time > 0):
+            raise ValueError("radius, learn_time and forget_time must be > 0")
+        if not 0 < self.presence <= 1 or self.max_spots < 1:
+            raise ValueError("presence must be in (0, 1] and max_spots >= 1")
+
+
+class HotSpots:
+    """Candidate and learned static spots (module docstring)."""
+
+    def __init__(self, config: HotSpotConfig | None = None) -> None:
+        self.cfg = config or HotSpotConfig()
+        self.xy = np.zeros((0, 2))  # (k, 2) spot positions, m
+        self.cov = np.zeros((0, 3))  # (k, 3) [xx, yy, xy] extent, m^2
+        self.first = np.zeros(0)  # s: first seen (this streak)
+        self.last = np.zeros(0)  # s: last seen
+        self.frames = np.zeros(0, dtype=np.int64)  # frames seen in this streak
+        self.learned = np.zeros(0, dtype=bool)
+        self._frame_times: list[float] = []  # recent frame stamps (presence denominators)
+        self._zones()
+
+    @property
+    def spots(self) -> np.ndarray:
+        """(h, 2) positions of the learned hot spots, m."""
+        return self.xy[self.learned]
+
+    def _zones(self) -> None:
+        """Learned zones: centres, inverse zone matrices, bounding radii (cached per frame)."""
+        cfg = self.cfg
+        c = self.cov[self.learned]
+        k2 = cfg.reach**2
+        m2 = cfg.led_margin**2
+        a, b, off = k2 * c[:, 0] + m2, k2 * c[:, 1] + m2, k2 * c[:, 2]
+        det = a * b - off * off
+        self._zone_c = self.xy[self.learned]
+        self._zone_inv = np.stack([b / det, a / det, -off / det], axis=1)
+        # the ellipse's largest semi-axis
+        self._zone_r = np.sqrt(0.5 * (a + b) + np.sqrt(0.25 * (a - b) ** 2 + off * off))
+        self._zone_tree = cKDTree(self._zone_c) if self._zone_c.shape[0] else None
+
+    def in_zone(self, points: np.ndarray) -> np.ndarray:
+        """(p,) bool: points (p, 2) m inside a learned hot spot's zone."""
+        out = np.zeros(points.shape[0], dtype=bool)
+        if points.shape[0] == 0 or self._zone_tree is None:
+            return out
+        h = self._zone_c.shape[0]
+        k = min(4, h)
+        d, j = self._zone_tree.query(points, k=k, distance_upper_bound=float(self._zone_r.max()))
+        d, j = d.reshape(points.shape[0], k), j.reshape(points.shape[0], k)
+        near = np.isfinite(d)
+        j = np.where(near, j, 0)
+        e = points[:, None, :] - self._zone_c[j]
+        inv = self._zone_inv[j]
+        q = inv[..., 0] * e[..., 0] ** 2 + inv[..., 1] * e[..., 1] ** 2
+        q += 2 * inv[..., 2] * e[..., 0] * e[..., 1]
+        return np.any(near & (q <= 1.0), axis=1)
+
+    def match(self, xy: np.ndarray) -> np.ndarray:
+        """(m,) bool: blobs at ``xy`` (m, 2) inside a learned hot spot's zone."""
+        return self.in_zone(xy)
+
+    def update(
+        self,
+        t: float,
+        xy: np.ndarray,
+        stray: np.ndarray,
+        robot_end: np.ndarray,
+        cov: np.ndarray | None = None,
+    ) -> None:
+        """One frame at ``t`` (s): ``xy`` (m, 2) blobs, ``stray`` (m,) bool those no track used,
+        ``robot_end`` (m,) bool those at the end of an R/F pair with a C LED beside it, ``cov``
+        (m, 3) [xx, yy, xy] the blobs' extents in m^2 (only the strays' are read)."""
+        cfg = self.cfg
+        self._frame_times.append(t)
+        while self._frame_times and self._frame_times[0] < t - cfg.learn_time - 1.0:
+            self._frame_times.pop(0)
+        pts = xy[stray]
+        pcov = np.zeros((pts.shape[0], 3)) if cov is None else cov[stray]
+        reset = robot_end[stray]
+        k = self.xy.shape[0]
+        if pts.shape[0] and k:
+            d, j = cKDTree(self.xy).query(pts, distance_upper_bound=cfg.radius)
+            hit = np.isfinite(d)
+        else:
+            hit = np.zeros(pts.shape[0], dtype=bool)
+            j = np.zeros(pts.shape[0], dtype=np.int64)
+        js = j[hit]
+        if js.size:
+            # a spot seen again: count the frame (once), follow it slowly
+            uniq, first = np.unique(js, return_index=True)
+            src = np.flatnonzero(hit)[first]
+            self.xy[uniq] += 0.1 * (pts[src] - self.xy[uniq])
+            self.cov[uniq] += 0.1 * (pcov[src] - self.cov[uniq])
+            self.frames[uniq] += 1
+            self.last[uniq] = t
+            restart = uniq[reset[src]]
+            self.first[restart] = t
+            self.frames[restart] = 1
+            self.learned[restart] = False
+        new = ~hit & ~reset
+        if np.any(new):
+            m = int(new.sum())
+            self.xy = np.concatenate([self.xy, pts[new]])
+            self.cov = np.concatenate([self.cov, pcov[new]])
+            self.first = np.concatenate([self.first, np.full(m, t)])
+            self.last = np.concatenate([self.last, np.full(m, t)])
+            self.frames = np.concatenate([self.frames, np.ones(m, dtype=np.int64)])
+            self.learned = np.concatenate([self.learned, np.zeros(m, dtype=bool)])
+        # learn the steady ones, forget the gone ones
+        span = t - self.first
+        times = np.asarray(self._frame_times)
+        frames_in = len(times) - np.searchsorted(times, self.first)
+        steady = (span >= cfg.learn_time) & (self.frames >= cfg.presence * frames_in)
+        self.learned |= steady
+        keep = t - self.last <= cfg.forget_time
+        if keep.sum() > cfg.max_spots:
+            keep &= self.last >= np.sort(self.last)[-cfg.max_spots]
+        if not keep.all():
+            for name in ("xy", "cov", "first", "last", "frames", "learned"):
+                setattr(self, name, getattr(self, name)[keep])
+        self._zones()
