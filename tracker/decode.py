@@ -9,10 +9,15 @@ an unknown phase. Per slot:
    between them. On every new transition the clock (phase and period, drift included) is refitted
    to the last ``transitions`` transitions: the clock that keeps every boundary inside its
    interval by the largest margin (a local grid of phases x periods around the current clock,
-   then the exact middle of the feasible phase interval). A phase-locked loop fails here: with two
-   frames per bit its phase measurements are quantised to half a bit and jump by half a bit when a
-   drifting boundary crosses a frame time. The phase is kept near the present with an integer
-   bit counter ``k0``, so bit labels stay stable. At such a crossing two clocks fit equally well
+   then the exact middle of the feasible phase interval). A camera exposes for a while: a C
+   LED on for part of the exposure is seen lit, so falling edges are seen late and rising ones
+   early by up to half the exposure; the intervals are moved by half of ``exposure`` (late for
+   falling, early for rising), which tells the right clock from the one half a bit off when
+   the frames fall on the bit boundaries (both fit the bare intervals equally well). A
+   phase-locked loop fails here: with two frames per bit its phase measurements are quantised
+   to half a bit and jump by half a bit when a drifting boundary crosses a frame time. The
+   phase is kept near the present with an integer bit counter ``k0``, so bit labels stay
+   stable. At such a crossing two clocks fit equally well
    and count the last run one bit apart: a locked slot lets its code choose; a slot still
    decoding marks the crossing, waits for the bits after it before locking, and re-counts the run
    (one bit more or less) when only that makes its window a codeword.
@@ -66,10 +71,16 @@ class DecoderConfig:
     label_delay: int = 2  # frames a sample waits before it is put into its bit (clock settles)
     check_central: float = 0.15  # a locked sample this near its bit centre is checked at once
     max_drift: float = 0.012  # largest clock drift searched (robots: up to 1 %)
+    # s: the camera's exposure time. An LED on for part of the exposure is seen lit, so a
+    # falling edge shows up to half an exposure late and a rising one as early; the transition
+    # intervals are moved by exposure / 2 accordingly (0: an instantaneous camera)
+    exposure: float = 0.0
 
     def __post_init__(self) -> None:
         if self.window_margin < 0 or self.lock_windows < 1 or self.min_margin < 1:
             raise ValueError("window_margin >= 0, lock_windows >= 1 and min_margin >= 1 required")
+        if not self.exposure >= 0:
+            raise ValueError(f"exposure must be >= 0 s, got {self.exposure}")
         if not 0 < self.central <= 0.5:
             raise ValueError(f"central must be in (0, 0.5], got {self.central}")
 
@@ -125,6 +136,8 @@ class CodeDecoder:
         self.owner = np.full(self.M, -1, dtype=np.int64)  # slot holding each code, -1 none
         self.repairs = 0
         self.recounts = 0  # windows re-counted after an ambiguous crossing (see _try_recount)
+        # how late a falling edge (how early a rising one) is seen, s
+        self.edge_shift = 0.5 * self.cfg.exposure
         self._alloc(capacity)
 
     # ------------------------------------------------------------------ slot storage
@@ -154,6 +167,7 @@ class CodeDecoder:
         self.cross_bit = np.full(capacity, np.iinfo(np.int64).min)  # an ambiguous crossing
         self.trans_a = np.full((capacity, self.NT), np.nan)  # recent transitions: (t_a, t_b]
         self.trans_b = np.full((capacity, self.NT), np.nan)
+        self.trans_s = np.zeros((capacity, self.NT))  # -1 falling edge, +1 rising
         self.trans_ptr = np.zeros(capacity, dtype=np.int64)
         self.bit_on = np.zeros((capacity, self.WB), dtype=np.int16)  # labelled samples per bit
         self.bit_off = np.zeros((capacity, self.WB), dtype=np.int16)
@@ -207,8 +221,11 @@ class CodeDecoder:
         if np.any(trans):
             rows = np.flatnonzero(trans)
             k = self.trans_ptr[rows]
+            # the C LED reads lit when it was on at any instant of the exposure: a falling edge
+            # is seen up to half an exposure late, a rising one up to half an exposure early
             self.trans_a[rows, k] = self.last_seen[rows]
             self.trans_b[rows, k] = stamp
+            self.trans_s[rows, k] = np.where(samples[rows] == 0, -1.0, 1.0)
             self.trans_ptr[rows] = (k + 1) % self.NT
             self._update_clock(rows, stamp)
             # across a missing frame the boundary may lie anywhere in a whole bit: the two samples
@@ -223,8 +240,9 @@ class CodeDecoder:
         self.last_value[seen] = samples[seen]
         self._check_now(stamp, samples)
         rows = np.flatnonzero(active & self.has_phase)
+        fresh = np.flatnonzero(self.has_phase & ~had_phase)
         if rows.size:
-            self._evaluate(rows, np.flatnonzero(self.has_phase & ~had_phase))
+            self._evaluate(rows, fresh)
 
     def _check_now(self, stamp: float, samples: np.ndarray) -> None:
         """Compare this frame's sample of every locked slot with its code's prediction: a sample
@@ -253,8 +271,9 @@ class CodeDecoder:
         Ties between periods (two frames per bit reveal the drift only when a boundary crosses a
         frame time) keep the previous period."""
         cfg = self.cfg
-        a = self.trans_a[rows]  # (r, T)
-        b = self.trans_b[rows]
+        sign = self.trans_s[rows]  # (r, T)
+        a = self.trans_a[rows] + sign * self.edge_shift
+        b = self.trans_b[rows] + sign * self.edge_shift
         have = np.isfinite(a)
         mid = np.where(have, 0.5 * (a + b), 0.0)
         half = np.where(have, 0.5 * (b - a), 0.0)
@@ -589,6 +608,7 @@ _SLOT_FIELDS = (
     "cross_bit",
     "trans_a",
     "trans_b",
+    "trans_s",
     "trans_ptr",
     "bit_on",
     "bit_off",

@@ -89,7 +89,10 @@ class Tracker:
 
     ``camera_model``: the CameraModel (image size, intrinsics, distortion, homography);
     ``codes``: the fleet's codewords, ``ids`` the robot ids in the same order; ``bit_period`` s
-    per code bit; ``fps`` the camera's nominal frame rate.
+    per code bit; ``fps`` the camera's nominal frame rate; ``exposure`` the camera's exposure
+    time, s (the ID decoder allows for a C LED switching during it: see ``tracker.decode``;
+    ``simrobots``' realistic camera exposes 8 ms, its ideal one is instantaneous). An explicit
+    ``decoder`` config takes its own ``exposure``.
     """
 
     def __init__(
@@ -100,6 +103,7 @@ class Tracker:
         bit_period: float,
         *,
         fps: float = 30.0,
+        exposure: float = 0.0,
         detector: DetectorConfig | None = None,
         tracks: TrackConfig | None = None,
         decoder: DecoderConfig | None = None,
@@ -117,7 +121,11 @@ class Tracker:
         self.tracks = TrackManager(tracks)
         self.hot_spots = HotSpots(hot_spots)
         self.decoder = CodeDecoder(
-            list(codes), bit_period, 1.0 / fps, decoder, self.tracks.capacity
+            list(codes),
+            bit_period,
+            1.0 / fps,
+            decoder or DecoderConfig(exposure=exposure),
+            self.tracks.capacity,
         )
         n = self.ids.size
         self.known = np.zeros(n, dtype=bool)  # ever locked
