@@ -31,8 +31,8 @@ class HotSpotConfig:
     """Learning parameters (metres, seconds, fraction)."""
 
     radius: float = 0.0015  # a blob this close to a spot is the same spot
-    reach: float = 2.2  # zone: standard deviations of the spot's extent ...
-    led_margin: float = 0.005  # ... plus this (an LED blob's radius and a little)
+    reach: float = 3.0  # zone: standard deviations of the spot's extent ...
+    led_margin: float = 0.008  # ... plus this (an LED blob's radius and a little)
     learn_time: float = 2.0  # a stray spot present this long is learned
     presence: float = 0.8  # ... in at least this fraction of the frames
     forget_time: float = 1.0  # a spot (candidate or learned) unseen this long is forgotten
