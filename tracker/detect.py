@@ -13,13 +13,15 @@ leaves of the sensor's range, above the bloom halo between two LEDs 15 mm apart)
 
 - **Background**: the frame shrunk to cells of ``background_cell`` pixels (their means, OpenCV
   ``INTER_AREA``), a 3x3 minimum (an LED, its bloom or a small hot spot fills at most a couple
-  of cells, so the minimum over the neighbours is background) and a 3x3 mean; evaluated at a
-  pixel by bilinear interpolation. A :class:`BlobDetector` re-estimates it every
-  ``background_every`` frames (the scene's light changes slowly); :func:`detect_blobs` every call.
-- **Pixels**: one full-frame pass (``cv2.threshold`` at the lowest level anywhere) finds the
-  candidates (``cv2.findNonZero``); only these sparse pixels are compared with their local level.
-- **Components**: 8-connected components of the sparse pixels (neighbours found by sorted
-  search, ``scipy.sparse.csgraph.connected_components``): no full-frame labelling pass.
+  of cells, so the minimum over the neighbours is background) and a 3x3 mean; the level is
+  interpolated bilinearly between the cells' centres to every pixel (rounded to a grey level).
+  A :class:`BlobDetector` re-estimates it every ``background_every`` frames (the scene's light
+  changes slowly); :func:`detect_blobs` on every call.
+- **Pixels**: one full-frame comparison with the level map (``cv2.compare``) and
+  ``cv2.findNonZero``; everything after works on these sparse pixels only.
+- **Components**: 8-connected components of the sparse pixels: runs along the rows, joined to
+  the runs they touch in the row above (sorted search), labelled by minimum-label propagation
+  with pointer jumping: no full-frame labelling pass.
 - **Cores**: a component larger than ``split_area`` pixels (an LED is smaller) is looked at
   again at ``split_level`` of the way from its level to its peak, and replaced by the cores
   that leaves: LEDs whose blooms merged come apart, and an LED crossing a glare patch keeps its
@@ -38,8 +40,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 
 @dataclass(frozen=True)
@@ -113,46 +113,65 @@ def estimate_background(image: np.ndarray, cell: int) -> np.ndarray:
     return cv2.blur(small, (3, 3), borderType=cv2.BORDER_REPLICATE)
 
 
-def _background_at(bg: np.ndarray, cell: int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear interpolation of the cell grid ``bg`` at pixels (x, y); cell centres at
-    ``(k + 0.5) cell - 0.5``."""
-    gy, gx = bg.shape
-    fx = np.clip((x + 0.5) / cell - 0.5, 0.0, gx - 1.0)
-    fy = np.clip((y + 0.5) / cell - 0.5, 0.0, gy - 1.0)
-    x0 = np.minimum(fx.astype(np.int64), gx - 2) if gx > 1 else np.zeros(x.size, np.int64)
-    y0 = np.minimum(fy.astype(np.int64), gy - 2) if gy > 1 else np.zeros(y.size, np.int64)
-    ax, ay = fx - x0, fy - y0
-    x1, y1 = np.minimum(x0 + 1, gx - 1), np.minimum(y0 + 1, gy - 1)
-    top = bg[y0, x0] * (1 - ax) + bg[y0, x1] * ax
-    bottom = bg[y1, x0] * (1 - ax) + bg[y1, x1] * ax
-    return top * (1 - ay) + bottom * ay
+def level_map(shape: tuple[int, int], bg: np.ndarray, cfg: DetectorConfig) -> np.ndarray:
+    """(h, w) uint8 blob level per pixel (module docstring, rounded to a grey level) from the
+    background cells ``bg``, interpolated bilinearly between the cells' centres. 255: no pixel
+    can be part of a blob there."""
+    h, w = shape
+    level = bg + np.maximum(float(cfg.threshold), cfg.relative_level * (255.0 - bg))
+    full = cv2.resize(level.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+    return np.clip(np.rint(full), 0, 255).astype(np.uint8)
 
 
 def _components(idx: np.ndarray, x: np.ndarray, width: int) -> tuple[int, np.ndarray]:
     """8-connected components of the pixels at sorted linear indices ``idx`` (row-major, image
-    ``width``) with columns ``x``: (count, (k,) labels)."""
+    ``width``) with columns ``x``: (count, (k,) labels). Pixels are grouped into runs along the
+    rows; a run joins the runs of the row above that it touches (diagonals included); the runs'
+    graph is labelled by minimum-label propagation with pointer jumping."""
     k = idx.size
     if k == 0:
         return 0, np.zeros(0, np.int64)
-    rows, cols = [], []
-    for off, ok in (
-        (1, x < width - 1),
-        (width - 1, x > 0),
-        (width, None),
-        (width + 1, x < width - 1),
-    ):
-        j = np.searchsorted(idx, idx + off)
-        j = np.minimum(j, k - 1)
-        hit = idx[j] == idx + off
-        if ok is not None:
-            hit &= ok
-        src = np.flatnonzero(hit)
-        rows.append(src)
-        cols.append(j[src])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    graph = coo_matrix((np.ones(r.size, np.int8), (r, c)), shape=(k, k))
-    return connected_components(graph, directed=False)
+    start = np.ones(k, dtype=bool)
+    start[1:] = (idx[1:] != idx[:-1] + 1) | (x[1:] == 0)
+    run_of = np.cumsum(start) - 1
+    first = np.flatnonzero(start)
+    last = np.append(first[1:], k) - 1
+    row = idx[first] // width
+    x0, x1 = x[first], x[last]
+    nr = first.size
+    key = row * width + x0  # sorted
+    # the rightmost run of the row above that starts at or before x1 + 1, then its left
+    # neighbours while they still reach x0 - 1
+    pos = np.searchsorted(key, (row - 1) * width + np.minimum(x1 + 1, width - 1), side="right") - 1
+    src, dst = [], []
+    cand = np.arange(nr)
+    while cand.size:
+        p = pos[cand]
+        pc = np.maximum(p, 0)
+        ok = (p >= 0) & (row[pc] == row[cand] - 1) & (x1[pc] >= x0[cand] - 1)
+        src.append(cand[ok])
+        dst.append(pc[ok])
+        cand = cand[ok]
+        pos[cand] -= 1
+    r = np.concatenate(src)
+    c = np.concatenate(dst)
+    # union by minimum label along the edges, with pointer jumping (a few rounds for blobs)
+    lab = np.arange(nr)
+    while True:
+        new = lab.copy()
+        np.minimum.at(new, r, lab[c])
+        np.minimum.at(new, c, lab[r])
+        new = new[new]
+        while True:
+            jumped = new[new]
+            if np.array_equal(jumped, new):
+                break
+            new = jumped
+        if np.array_equal(new, lab):
+            break
+        lab = new
+    roots, run_label = np.unique(lab, return_inverse=True)
+    return int(roots.size), run_label[run_of]
 
 
 def _stats(
@@ -169,29 +188,22 @@ def _stats(
 def detect_with_background(image: np.ndarray, bg: np.ndarray, cfg: DetectorConfig) -> Blobs:
     """Blobs of ``image`` (h, w) uint8 over the background cells ``bg``
     (:func:`estimate_background`)."""
-    h, w = image.shape
-    headroom = 255.0 - bg
-    level_cells = bg + np.maximum(float(cfg.threshold), cfg.relative_level * headroom)
-    lowest = int(np.floor(level_cells.min()))
-    if lowest >= 255:
-        return empty_blobs()
-    _, binary = cv2.threshold(image, lowest, 255, cv2.THRESH_BINARY)
+    return detect_with_level(image, level_map(image.shape, bg, cfg), cfg)
+
+
+def detect_with_level(image: np.ndarray, level_px: np.ndarray, cfg: DetectorConfig) -> Blobs:
+    """Blobs of ``image`` (h, w) uint8 whose pixels exceed ``level_px`` (h, w) uint8
+    (:func:`level_map`)."""
+    w = image.shape[1]
+    binary = cv2.compare(image, level_px, cv2.CMP_GT)
     pts = cv2.findNonZero(binary)
     if pts is None:
         return empty_blobs()
-    xy = pts.reshape(-1, 2)
-    x = xy[:, 0].astype(np.int64)
-    y = xy[:, 1].astype(np.int64)
+    xy = pts.reshape(-1, 2).astype(np.int64)
+    x, y = xy[:, 0], xy[:, 1]
+    idx = y * w + x  # findNonZero scans row by row: already sorted
     value = image[y, x].astype(np.float64)
-    back = _background_at(bg, cfg.background_cell, x.astype(np.float64), y.astype(np.float64))
-    level = back + np.maximum(float(cfg.threshold), cfg.relative_level * (255.0 - back))
-    keep = value > level
-    x, y, value, level, back = x[keep], y[keep], value[keep], level[keep], back[keep]
-    if x.size == 0:
-        return empty_blobs()
-    idx = y * w + x
-    order = np.argsort(idx, kind="stable")  # findNonZero is row-major already: cheap
-    x, y, value, level, back, idx = (a[order] for a in (x, y, value, level, back, idx))
+    level = level_px[y, x].astype(np.float64)
     count, label = _components(idx, x, w)
     wgt = value - level
     stats = _stats(label, count, x, y, wgt)
@@ -265,7 +277,8 @@ class BlobDetector:
 
     def __init__(self, config: DetectorConfig | None = None) -> None:
         self.config = config or DetectorConfig()
-        self.background: np.ndarray | None = None
+        self.background: np.ndarray | None = None  # cells (estimate_background)
+        self.level: np.ndarray | None = None  # per pixel (level_map)
         self._age = 0
         self._shape: tuple[int, int] | None = None
 
@@ -278,7 +291,9 @@ class BlobDetector:
             or self._age >= cfg.background_every
         ):
             self.background = estimate_background(image, cfg.background_cell)
+            self.level = level_map(image.shape, self.background, cfg)
             self._shape = image.shape
             self._age = 0
         self._age += 1
-        return detect_with_background(image, self.background, cfg)
+        assert self.level is not None
+        return detect_with_level(image, self.level, cfg)

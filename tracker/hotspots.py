@@ -83,17 +83,23 @@ class HotSpots:
         out = np.zeros(points.shape[0], dtype=bool)
         if points.shape[0] == 0 or self._zone_tree is None:
             return out
-        h = self._zone_c.shape[0]
-        k = min(4, h)
-        d, j = self._zone_tree.query(points, k=k, distance_upper_bound=float(self._zone_r.max()))
-        d, j = d.reshape(points.shape[0], k), j.reshape(points.shape[0], k)
+        reach = float(self._zone_r.max())
+        d1, _ = self._zone_tree.query(points, k=1, distance_upper_bound=reach)
+        close = np.flatnonzero(np.isfinite(d1))  # most points are nowhere near a hot spot
+        if close.size == 0:
+            return out
+        p = points[close]
+        k = min(4, self._zone_c.shape[0])
+        d, j = self._zone_tree.query(p, k=k, distance_upper_bound=reach)
+        d, j = d.reshape(p.shape[0], k), j.reshape(p.shape[0], k)
         near = np.isfinite(d)
         j = np.where(near, j, 0)
-        e = points[:, None, :] - self._zone_c[j]
+        e = p[:, None, :] - self._zone_c[j]
         inv = self._zone_inv[j]
         q = inv[..., 0] * e[..., 0] ** 2 + inv[..., 1] * e[..., 1] ** 2
         q += 2 * inv[..., 2] * e[..., 0] * e[..., 1]
-        return np.any(near & (q <= 1.0), axis=1)
+        out[close] = np.any(near & (q <= 1.0), axis=1)
+        return out
 
     def match(self, xy: np.ndarray) -> np.ndarray:
         """(m,) bool: blobs at ``xy`` (m, 2) inside a learned hot spot's zone."""

@@ -133,6 +133,11 @@ class Tracker:
         self.last_seen = np.full(n, -np.inf)
         self.counters = TrackerCounters()
         self.last_stamp = -np.inf
+        centre = np.array([[0.5 * (self.model.width - 1), 0.5 * (self.model.height - 1)]])
+        h = 0.5
+        du = self._to_arena(centre + [h, 0.0]) - self._to_arena(centre - [h, 0.0])
+        dv = self._to_arena(centre + [0.0, h]) - self._to_arena(centre - [0.0, h])
+        self._jacobian = np.stack([du[0], dv[0]], axis=1) / (2 * h)  # d(x, y) / d(u, v), m/px
 
     # ------------------------------------------------------------------ counters as attributes
 
@@ -231,19 +236,16 @@ class Tracker:
 
     def _arena_cov(self, blobs: Any, which: np.ndarray) -> np.ndarray:
         """(m, 3) [xx, yy, xy] extents in m^2 of the blobs ``which`` (others 0): the pixel
-        moments through the local Jacobian of the pixel -> arena mapping."""
+        moments through the Jacobian of the pixel -> arena mapping at the image centre (the
+        extent only sizes a hot spot's zone: the lens's change of scale does not matter)."""
         out = np.zeros((len(blobs), 3))
         sel = np.flatnonzero(which)
         if sel.size == 0:
             return out
-        uv = blobs.uv[sel]
-        h = 0.5
-        du = self._to_arena(uv + [h, 0.0]) - self._to_arena(uv - [h, 0.0])
-        dv = self._to_arena(uv + [0.0, h]) - self._to_arena(uv - [0.0, h])
-        J = np.stack([du, dv], axis=2) / (2 * h)  # (s, 2 xy, 2 uv)
+        J = self._jacobian
         c = blobs.cov[sel]
         S = np.stack([np.stack([c[:, 0], c[:, 2]], 1), np.stack([c[:, 2], c[:, 1]], 1)], 1)
-        A = J @ S @ J.transpose(0, 2, 1)
+        A = J @ S @ J.T
         out[sel] = np.stack([A[:, 0, 0], A[:, 1, 1], A[:, 0, 1]], axis=1)
         return out
 
