@@ -1,6 +1,8 @@
 """Write recordings in the DESIGN 11 format (read them with ``tracker.frames.RecordingSource``).
 
 - PNG folder: ``frame_{index:06d}.png`` (8-bit grey, lossless) + ``frames.csv`` (``index,stamp``).
+- JPEG folder (``jpeg_quality``): ``frame_{index:06d}.jpg`` + ``frames.csv``, as the frames of an
+  MJPEG camera would be stored (a JPEG frame is re-encoded: not lossless).
 - Lossless video: FFV1 in ``.mkv`` (or ``.avi``) through ``cv2.VideoWriter`` with
   ``isColor=False`` + the sidecar ``<stem>.csv`` next to it. FFV1 is lossless; the written file is
   read back and compared pixel for pixel in the tests (OpenCV 5.1 with its bundled FFmpeg decodes
@@ -21,6 +23,7 @@ from tracker.frames import (
     VIDEO_SUFFIXES,
     Frame,
     FrameError,
+    jpg_name,
     png_name,
     validate_frame,
 )
@@ -31,16 +34,24 @@ def _stamp(x: float) -> str:
 
 
 def write_recording(
-    path: str | Path, frames: Iterable[Frame], *, video: bool = False, fps: float = 30.0
+    path: str | Path,
+    frames: Iterable[Frame],
+    *,
+    video: bool = False,
+    fps: float = 30.0,
+    jpeg_quality: int | None = None,
 ) -> Path:
     """Write ``frames`` (all the same size, indices strictly increasing) as a recording.
 
-    ``video=False``: ``path`` is a folder (created; existing frame files are overwritten).
+    ``video=False``: ``path`` is a folder (created; existing frame files are overwritten) of PNG
+    frames, or of JPEG frames at ``jpeg_quality`` (1..100) when it is given.
     ``video=True``: ``path`` is the video file (``.mkv`` added when it has no video suffix), FFV1
     at ``fps`` (the nominal rate in the container; the sidecar stamps are the truth). Returns the
     recording's path (folder or video file). Raises FrameError for a bad frame.
     """
     path = Path(path)
+    if jpeg_quality is not None and (video or not 1 <= int(jpeg_quality) <= 100):
+        raise ValueError(f"jpeg_quality must be in 1..100 for a folder, got {jpeg_quality}")
     if video and path.suffix.lower() not in VIDEO_SUFFIXES:
         path = path.with_suffix(".mkv")
     if video:
@@ -69,6 +80,11 @@ def write_recording(
                     if not writer.isOpened():
                         raise FrameError(f"{path}: OpenCV cannot write FFV1 video here")
                 writer.write(image)
+            elif jpeg_quality is not None:
+                file = path / jpg_name(frame.index)
+                params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]
+                if not cv2.imwrite(str(file), image, params):
+                    raise FrameError(f"{file}: cannot write JPEG")
             else:
                 if not cv2.imwrite(str(path / png_name(frame.index)), image):
                     raise FrameError(f"{path / png_name(frame.index)}: cannot write PNG")

@@ -8,7 +8,8 @@ Recording layout (DESIGN 11):
 
 - a folder holding ``frames.csv`` (header ``index,stamp``; one row per frame, index an integer,
   stamp in seconds) and ``frame_000000.png``, ``frame_000001.png``, ... named by that index
-  (``frame_{index:06d}.png``, 8-bit single-channel PNG);
+  (``frame_{index:06d}.png``, 8-bit single-channel PNG), or ``frame_{index:06d}.jpg`` (JPEG, as
+  an MJPEG USB camera delivers them; a frame is read from its ``.png`` when there is one);
 - a lossless video file (``.mkv``/``.avi``, FFV1, 8-bit grey) with the sidecar CSV next to it,
   named ``<video stem>.csv`` (``run.mkv`` -> ``run.csv``; ``run.mkv.csv`` is accepted too). Row k of
   the sidecar belongs to the k-th frame of the video.
@@ -40,9 +41,17 @@ SIDECAR_NAME = "frames.csv"
 SIDECAR_HEADER = ("index", "stamp")
 
 
+IMAGE_SUFFIXES = (".png", ".jpg")
+
+
 def png_name(index: int) -> str:
     """File name of frame ``index`` inside a PNG recording folder."""
     return f"frame_{index:06d}.png"
+
+
+def jpg_name(index: int) -> str:
+    """File name of frame ``index`` inside a JPEG recording folder."""
+    return f"frame_{index:06d}.jpg"
 
 
 class FrameError(ValueError):
@@ -171,7 +180,7 @@ def _to_mono(image: np.ndarray) -> np.ndarray:
 
 
 class RecordingSource:
-    """Frames of a recording (module docstring): a PNG folder or a lossless video + sidecar.
+    """Frames of a recording (module docstring): a PNG/JPEG folder or a lossless video + sidecar.
 
     ``width``/``height`` (px) fix the expected size; when left out, the first good frame sets it.
     Iterating twice replays the recording from the start. ``len()`` = rows of the sidecar.
@@ -240,8 +249,11 @@ class RecordingSource:
         for index, stamp in zip(self.indices.tolist(), self.stamps.tolist(), strict=True):
             file = self.path / png_name(index)
             if not file.is_file():
-                self._skip(index, f"{file.name} missing")
-                continue
+                jpg = self.path / jpg_name(index)
+                if not jpg.is_file():
+                    self._skip(index, f"{file.name} (or .jpg) missing")
+                    continue
+                file = jpg
             image = cv2.imread(str(file), cv2.IMREAD_UNCHANGED)
             if image is None:
                 self._skip(index, f"{file.name} is not a readable image")

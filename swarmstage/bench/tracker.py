@@ -1,8 +1,12 @@
-"""`swarmstage bench` section "tracker": ms per 1280x1024 frame and cold-start lock time.
+"""`swarmstage bench` section "tracker": ms per 1280x1024 frame, cold-start lock time, and the
+simulated camera's ms per frame.
 
 Frames are rendered by ``simrobots.camera.SimCamera`` from robots moving on smooth curves
-(:func:`fleet_trajectories`); rendering is outside the timed region; OpenCV runs single-threaded
-(``cv2.setNumThreads(1)``) while timing.
+(:func:`fleet_trajectories`), with the realistic camera profile (``frame_ms``, the headline) and
+the ideal one (``frame_ms_ideal``); rendering is outside the timed region; OpenCV runs
+single-threaded (``cv2.setNumThreads(1)``) while timing. ``render_ms`` times the renderer itself,
+ideal (fresh noise, and with the noise bank the simulator uses) against realistic, in the same
+run: medians and their ratio.
 """
 
 from __future__ import annotations
@@ -65,8 +69,40 @@ def fleet_trajectories(
     return out
 
 
-def _setup(n: int, seed: int) -> tuple[Any, Any, Any, np.ndarray]:
+def spin_in_place(
+    poses: np.ndarray, t: np.ndarray, robots: Any, *, rate: float = 2.5, period: float = 1.0
+) -> np.ndarray:
+    """``poses`` (T, n, 3) with the robots ``robots`` (fleet indices) turning on the spot at
+    their first position instead: +-``rate`` rad/s, the sense reversing every ``period`` s."""
+    out = np.array(poses, dtype=np.float64, copy=True)
+    sense = np.where((t // period) % 2 == 0, 1.0, -1.0)
+    turned = np.concatenate([[0.0], np.cumsum(sense[:-1] * np.diff(t) * rate)])
+    for i in robots:
+        out[:, i, :2] = poses[0, i, :2]
+        out[:, i, 2] = np.angle(np.exp(1j * (poses[0, i, 2] + turned)))
+    return out
+
+
+def scaled_camera(camera: Any, scale: float) -> Any:
+    """The arena camera for an arena ``scale`` times larger (``swarmstage.launch.camera_for``'s
+    rule: an s times larger sensor behind an s times longer lens, the same pixels per metre)."""
+    import dataclasses
+
+    if scale == 1.0:
+        return camera
+    grow = np.diag([scale, scale, 1.0])
+    return dataclasses.replace(
+        camera,
+        width=int(round(camera.width * scale)),
+        height=int(round(camera.height * scale)),
+        K=grow @ camera.K,
+        homography=grow @ camera.homography @ np.diag([1.0 / scale, 1.0 / scale, 1.0]),
+    )
+
+
+def _setup(n: int, seed: int, profile: str = "realistic") -> tuple[Any, Any, Any, np.ndarray]:
     from simrobots.camera import SimCamera
+    from simrobots.camera_effects import profile_named
     from swarmstage.config import load_arena
     from tracker.camera_model import CameraModel
     from tracker.ledcode import codes_as_arrays, generate_codebook
@@ -75,8 +111,11 @@ def _setup(n: int, seed: int) -> tuple[Any, Any, Any, np.ndarray]:
     model = CameraModel(load_arena().camera)
     codes = generate_codebook(n)
     bit = 1.0 / 15.0
-    cam = SimCamera(model, codes_as_arrays(codes), bit, seed=seed)
-    tracker = Tracker(model, codes, list(range(1, n + 1)), bit, fps=30.0)
+    camera = profile_named(profile)
+    cam = SimCamera(model, codes_as_arrays(codes), bit, seed=seed, profile=camera)
+    tracker = Tracker(
+        model, codes, list(range(1, n + 1)), bit, fps=30.0, exposure=camera.exposure_s
+    )
     # 100 robots fill the arena: small loops, slow enough for the turn-rate limit
     radius = 0.1 if n <= 12 else 0.02
     v_max = 0.13 if n <= 12 else 0.05
@@ -85,18 +124,22 @@ def _setup(n: int, seed: int) -> tuple[Any, Any, Any, np.ndarray]:
     return cam, tracker, t, poses
 
 
-def frame_time(n: int, warmup: int, frames: int, seed: int = 0) -> dict[str, Any]:
+def frame_time(
+    n: int, warmup: int, frames: int, seed: int = 0, profile: str = "realistic"
+) -> dict[str, Any]:
     """Median ms of Tracker.process per 1280x1024 frame with n robots (rendering excluded),
-    measured after ``warmup`` frames, single-threaded OpenCV."""
+    measured after ``warmup`` frames, single-threaded OpenCV, on ``profile`` camera frames."""
     import cv2
 
-    cam, tracker, t, poses = _setup(n, seed)
+    cam, tracker, t, poses = _setup(n, seed, profile)
     times = []
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
         for k in range(warmup + frames):
             frame = cam.capture(poses[k], t[k], k)
+            if frame is None:  # a dropped frame never reaches the tracker
+                continue
             t0 = time.perf_counter()
             out = tracker.process(frame)
             dt = time.perf_counter() - t0
@@ -106,22 +149,69 @@ def frame_time(n: int, warmup: int, frames: int, seed: int = 0) -> dict[str, Any
         cv2.setNumThreads(threads)
     return {
         "robots": n,
+        "camera": profile,
         "median_ms": round(1e3 * float(np.median(times)), 3),
         "p90_ms": round(1e3 * float(np.percentile(times, 90)), 3),
-        "frames": frames,
+        "frames": len(times),
         "warmup_frames": warmup,
         "locked_at_end": int(out.locked.sum()),
     }
 
 
-def lock_time(n: int, max_frames: int, seed: int = 1) -> dict[str, Any]:
+def lock_time(n: int, max_frames: int, seed: int = 1, profile: str = "realistic") -> dict[str, Any]:
     """Camera time (s) and frames from a cold start until every robot's ID is locked."""
-    cam, tracker, t, poses = _setup(n, seed)
+    cam, tracker, t, poses = _setup(n, seed, profile)
     for k in range(min(max_frames, t.size)):
-        out = tracker.process(cam.capture(poses[k], t[k], k))
+        frame = cam.capture(poses[k], t[k], k)
+        if frame is None:
+            continue
+        out = tracker.process(frame)
         if out.locked.sum() == n:
-            return {"robots": n, "seconds": round(float(t[k]), 4), "frames": k + 1}
-    return {"robots": n, "seconds": None, "frames": None, "note": f"not all locked in {k + 1}"}
+            return {"robots": n, "camera": profile, "seconds": round(float(t[k]), 4),
+                    "frames": k + 1}  # fmt: skip
+    return {"robots": n, "camera": profile, "seconds": None, "frames": None,
+            "note": f"not all locked in {k + 1}"}  # fmt: skip
+
+
+def render_time(n: int, frames: int, seed: int = 0) -> dict[str, Any]:
+    """Median ms of SimCamera.render per 1280x1024 frame with n robots: ideal with fresh noise,
+    ideal with the simulator's noise bank (16 frames), realistic; interleaved in one run."""
+    import cv2
+
+    from simrobots.camera import SimCamera
+    from simrobots.camera_effects import realistic
+    from swarmstage.config import load_arena
+    from tracker.camera_model import CameraModel
+    from tracker.ledcode import codes_as_arrays, generate_codebook
+
+    model = CameraModel(load_arena().camera)
+    codes = codes_as_arrays(generate_codebook(n))
+    radius, v_max = (0.1, 0.13) if n <= 12 else (0.02, 0.05)
+    t = np.arange(frames + 2) / 30.0
+    poses = fleet_trajectories(n, t, seed=seed, radius=radius, v_max=v_max, extent=0.65)
+    cams = {
+        "ideal_ms": SimCamera(model, codes, 1 / 15, seed=seed),
+        "ideal_bank_ms": SimCamera(model, codes, 1 / 15, seed=seed, noise_bank=16),
+        "realistic_ms": SimCamera(model, codes, 1 / 15, seed=seed, profile=realistic()),
+    }
+    times: dict[str, list[float]] = {k: [] for k in cams}
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        for k in range(t.size):
+            for name, cam in cams.items():
+                t0 = time.perf_counter()
+                cam.render(poses[k], t[k])
+                if k >= 2:  # the first frames fill the banks
+                    times[name].append(time.perf_counter() - t0)
+    finally:
+        cv2.setNumThreads(threads)
+    out: dict[str, Any] = {"robots": n, "frames": frames}
+    for name, ts in times.items():
+        out[name] = round(1e3 * float(np.median(ts)), 3)
+    out["realistic_over_ideal_bank"] = round(out["realistic_ms"] / out["ideal_bank_ms"], 2)
+    out["realistic_over_ideal"] = round(out["realistic_ms"] / out["ideal_ms"], 2)
+    return out
 
 
 def run(quick: bool) -> dict[str, Any]:
@@ -129,7 +219,11 @@ def run(quick: bool) -> dict[str, Any]:
     warmup, frames = (3, 5) if quick else (60, 60)
     report: dict[str, Any] = {
         "frame_ms": [frame_time(n, warmup, frames) for n in (10, 50, 100)],
-        "aim": "<= 10 ms per frame at 100 robots, one thread, frame decode excluded",
+        "frame_ms_ideal": [frame_time(n, warmup, frames, profile="ideal") for n in (10, 100)],
+        "aim": "<= 5 ms per 1280x1024 frame at 100 robots, realistic frames, one thread, "
+        "frame decode excluded",
         "cold_start_lock": [lock_time(10, 90)] + ([] if quick else [lock_time(100, 150)]),
+        "render_ms": [render_time(n, 3 if quick else 30) for n in (10, 50)],
+        "render_aim": "realistic within ~2x of the ideal camera with the noise bank",
     }
     return report
