@@ -228,14 +228,27 @@ class CodeDecoder:
             self.trans_s[rows, k] = np.where(samples[rows] == 0, -1.0, 1.0)
             self.trans_ptr[rows] = (k + 1) % self.NT
             self._update_clock(rows, stamp)
-            # across a missing frame the boundary may lie anywhere in a whole bit: the two samples
-            # beside the gap are not trusted for bits (an erasure costs less than a wrong bit)
-            gapped = rows[gap[rows] > 1.5 * self.frame_period]
-            if gapped.size:
-                cur, prev = (self.ptr - 1) % self.H, (self.ptr - 2) % self.H
-                self.samples[gapped, cur] = -1
-                before = gapped[self.stamps[prev] == self.last_seen[gapped]]
-                self.samples[before, prev] = -1
+        # across missing frames the boundary may lie anywhere in the gap: the two samples beside
+        # a gap with a change across it are not trusted for bits (an erasure costs less than a
+        # wrong bit), however long the gap (a burst of dropped frames, a short occlusion)
+        changed = (
+            active
+            & seen
+            & (self.last_value >= 0)
+            & (samples != self.last_value)
+            & (gap > 1.5 * self.frame_period)
+        )
+        if np.any(changed):
+            gapped = np.flatnonzero(changed)
+            cur, prev = (self.ptr - 1) % self.H, (self.ptr - 2) % self.H
+            self.samples[gapped, cur] = -1
+            before = gapped[self.stamps[prev] == self.last_seen[gapped]]
+            self.samples[before, prev] = -1
+            # the older sample may be several frames back: find it in the ring
+            rest = gapped[self.stamps[prev] != self.last_seen[gapped]]
+            if rest.size:
+                col = np.argmin(np.abs(self.stamps[None, :] - self.last_seen[rest, None]), axis=1)
+                self.samples[rest, col] = -1
         self.last_seen[seen] = stamp
         self.last_value[seen] = samples[seen]
         self._check_now(stamp, samples)
