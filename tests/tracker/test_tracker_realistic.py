@@ -209,7 +209,12 @@ def test_sixty_robots_16_bit_codes():
     assert f["head_rms_deg"] <= 3.0
 
 
-def test_two_hundred_robots_all_locked_within_4_s():
+@pytest.mark.slow
+def test_two_hundred_robots_all_locked_within_4_s(campaign):
+    """200 robots on a 6.7 m arena seen by a 5724 x 4579 sensor (same pixels per metre). About
+    a minute (26 Mpx frames): only with --campaign."""
+    if not campaign:
+        pytest.skip("campaign only (--campaign): ~1 min of 26 Mpx frames")
     t0 = time.perf_counter()
     scale = math.sqrt(200 / 10)
     rows, cam, trk, poses, t = run_scenario(
