@@ -1,3 +1,4 @@
+import dataclasses
 import time
 
 import cv2
@@ -230,3 +231,223 @@ def test_noise_bank_keeps_the_noise_statistics_and_varies_per_frame():
     assert np.mean(a != b) > 0.5  # a different noise field every frame
     with pytest.raises(ValueError, match="noise_bank"):
         SimCamera.from_config(camera, fleet_for(3), noise_bank=-1)
+
+
+# ---------------------------------------------------------------------- camera profiles
+
+
+def test_profiles_ideal_and_realistic():
+    from simrobots.camera_effects import CameraProfile, ideal, profile_named, realistic
+
+    i, r = ideal(), realistic()
+    assert i == CameraProfile() and i.is_ideal and not r.is_ideal
+    # the ideal profile is the camera SimCamera always was
+    assert (i.led_spot_radius_px, i.led_peak_exposure, i.read_noise_grey) == (2.5, 12.0, 2.0)
+    assert (i.dark_level_grey, i.led_brightness_spread, i.noise_bank_frames) == (8.0, 0.0, 0)
+    assert i.calibration_error_px == 0 and i.stamp_jitter_s == 0 and i.jpeg_quality == 0
+    assert r.exposure_s == 0.008 and r.jpeg_quality == 80 and r.led_brightness_spread == 0.3
+    assert r.stamp_jitter_s == 0.003 and r.drop_burst_frames == 3 and r.calibration_error_px == 1
+    assert r.bloom_fraction > 0 and r.ambient_window_grey > 0 and r.hot_spots >= 3
+    assert profile_named("realistic") == r and profile_named("ideal") == i
+    with pytest.raises(ValueError, match="unknown camera profile 'lab': choose ideal or realistic"):
+        profile_named("lab")
+    with pytest.raises(ValueError, match="jpeg_quality must be in 0..100"):
+        CameraProfile(jpeg_quality=101)
+    with pytest.raises(ValueError, match="led_brightness_spread"):
+        CameraProfile(led_brightness_spread=1.0)
+
+
+def test_ideal_is_the_default_and_legacy_options_override(model):
+    from simrobots.camera_effects import realistic
+
+    codes = codes_as_arrays(generate_codebook(4))
+    cam = SimCamera(model, codes, BIT)
+    assert cam.profile.is_ideal and cam.render_model is cam.model
+    custom = SimCamera(model, codes, BIT, noise_sigma=0.5, led_gain=20.0, background=3.0)
+    assert (custom.profile.read_noise_grey, custom.profile.led_peak_exposure) == (0.5, 20.0)
+    assert custom.background == 3.0 and custom.noise_sigma == 0.5
+    real = SimCamera.from_config(load_arena().camera, _fleet(4), profile=realistic(), seed=1)
+    assert real.profile == realistic() and real.render_model is not real.model
+
+
+def _fleet(n):
+    from swarmstage.launch import fleet_for
+
+    return fleet_for(n)
+
+
+def test_calibration_error_is_one_pixel_rms_and_seeded(model):
+    from simrobots.camera_effects import camera_like, perturbed_camera, reprojection_rms_px
+
+    nominal = load_arena().camera
+    true = perturbed_camera(nominal, seed=3, rms_px=1.0)
+    assert reprojection_rms_px(nominal, true) == pytest.approx(1.0, rel=0.01)
+    again = perturbed_camera(nominal, seed=3, rms_px=1.0)
+    assert np.array_equal(again.K, true.K) and np.array_equal(again.homography, true.homography)
+    other = perturbed_camera(nominal, seed=4, rms_px=1.0)
+    assert not np.allclose(other.homography, true.homography)
+    # every part is perturbed, and the perturbed camera is still a proper camera
+    assert not np.allclose(true.K, nominal.K) and not np.allclose(true.dist, nominal.dist)
+    CameraModel(true).check((1.5, 1.5))
+    assert reprojection_rms_px(nominal, perturbed_camera(nominal, seed=3, rms_px=0.0)) < 1e-9
+    # inside SimCamera: frames are drawn by the perturbed camera, the tracker's model is nominal
+    from simrobots.camera_effects import realistic
+
+    cam = SimCamera(model, codes_as_arrays(generate_codebook(3)), BIT, seed=3,
+                    profile=realistic())  # fmt: skip
+    assert cam.model is model
+    assert reprojection_rms_px(camera_like(model), camera_like(cam.render_model)) == pytest.approx(
+        1.0, rel=0.01
+    )
+    poses = grid_poses(2)[:3]
+    uv, _ = cam.spot_centres(poses, 0.0)
+    nominal_uv = model.arena_to_pixels(led_positions(poses).reshape(-1, 2))
+    err = np.min(np.linalg.norm(uv[:, None] - nominal_uv[None], axis=2), axis=1)
+    assert 0.05 < np.sqrt(np.mean(err**2)) < 3.0  # LEDs drawn about a pixel off the nominal
+
+
+@pytest.fixture(scope="module")
+def realistic_frame(model):
+    from simrobots.camera_effects import realistic
+
+    poses = grid_poses(5, seed=2)
+    codes = codes_as_arrays(generate_codebook(len(poses)))
+    cam = SimCamera(model, codes, BIT, seed=5, profile=realistic())
+    cam.render(poses, 0.0)
+    return cam, poses, cam.render(poses, 1 / 30)
+
+
+def test_realistic_frame_looks_like_a_lab_camera(realistic_frame):
+    cam, poses, img = realistic_frame
+    rr = cam._realistic
+    assert img.dtype == np.uint8 and img.shape == (1024, 1280)
+    uv, ids = cam.spot_centres(poses, 1 / 30)
+    core = img[np.rint(uv[:, 1]).astype(int), np.rint(uv[:, 0]).astype(int)]
+    assert np.median(core) >= 250  # saturated LED cores
+    # bloom: 5 px from an LED (away from the others) is well above the background around it
+    lone = uv[ids[:, 1] == LED_F]  # F is 24 px from R and C
+    halo = np.array([img[int(round(v)), int(round(u + 5))] for u, v in lone])
+    far = np.array([img[int(round(v)), int(round(u + 25))] for u, v in lone])
+    assert np.median(halo.astype(int) - far) > 15
+    # window light: a gentle gradient, tens of grey levels across the image, dark elsewhere
+    dark = img.astype(float)
+    bg = cv2.blur(cv2.erode(dark, np.ones((25, 25))), (31, 31))
+    assert 20 < np.percentile(bg, 99) - np.percentile(bg, 1) < 80
+    assert np.percentile(bg, 1) < 15
+    # sensor noise and JPEG blocks in the dark areas: jumps across 8x8 block edges are larger
+    # than between neighbours inside a block
+    flat = dark[100:900, 100:1200]
+    d = np.abs(np.diff(flat, axis=1))
+    cols = np.arange(d.shape[1]) + 100
+    across = d[:, (cols % 8) == 7].mean()
+    inside = d[:, (cols % 8) == 3].mean()
+    assert across > 1.1 * inside and inside > 0.3
+    # static hot spots are bright
+    hs = rr.hot_spot_centres
+    assert np.all(img[np.rint(hs[:, 1]).astype(int), np.rint(hs[:, 0]).astype(int)] > 60)
+
+
+def test_mosaic_jpeg_equals_the_whole_frame_jpeg():
+    """Baseline JPEG codes every 8x8 block of a grey image on its own: compressing the touched
+    blocks as a mosaic gives exactly the pixels the whole-frame JPEG gives them."""
+    from simrobots.camera_effects import _jpeg
+
+    rng = np.random.default_rng(0)
+    img = np.clip(rng.normal(30, 20, (64, 96)), 0, 255).astype(np.uint8)
+    cv2.circle(img, (40, 30), 4, 255, -1)
+    whole = _jpeg(img, 80)
+    blocks = img.reshape(8, 8, 12, 8).transpose(0, 2, 1, 3).reshape(-1, 8, 8)
+    pick = np.array([3, 17, 18, 40, 95])
+
+    class Stub:
+        profile = type("P", (), {"jpeg_quality": 80})()
+
+    from simrobots.camera_effects import RealisticRenderer
+
+    out = RealisticRenderer._compress_blocks(Stub(), blocks[pick])
+    ref = whole.reshape(8, 8, 12, 8).transpose(0, 2, 1, 3).reshape(-1, 8, 8)[pick]
+    assert np.array_equal(out, ref)
+
+
+def test_brightness_spread_and_fall_off(model):
+    from simrobots.camera_effects import realistic
+
+    codes = codes_as_arrays(generate_codebook(36))
+    cam = SimCamera(model, codes, BIT, seed=4, profile=realistic())
+    spread = cam.led_gains / cam.led_gain - 1
+    assert np.all(np.abs(spread) <= 0.3) and np.ptp(spread) > 0.45
+    again = SimCamera(model, codes, BIT, seed=4, profile=realistic())
+    assert np.array_equal(again.led_gains, cam.led_gains)  # fixed per LED (seeded)
+    # the same LED at the centre and in a corner: seen at an angle and vignetted, it is dimmer
+    prof = dataclasses.replace(realistic(), hot_spots=0)
+    one = SimCamera(model, codes[:1], BIT, seed=4, profile=prof, drift=[0.0])
+    core = []
+    for xy in ([0.0, 0.0], [0.68, -0.68]):
+        pose = np.array([[*xy, 0.3]])
+        img = one.render(pose, 0.0)
+        uv, _ = one.spot_centres(pose, 0.0)
+        n = 0
+        for u, v in np.rint(uv).astype(int):
+            n += int(np.count_nonzero(img[v - 4 : v + 5, u - 4 : u + 5] >= 250))
+        core.append(n)  # a dimmer LED: a smaller saturated disc
+    assert core[1] < 0.8 * core[0]
+
+
+def test_motion_blur_stretches_the_spots_along_the_motion(model):
+    from simrobots.camera_effects import realistic
+    from tracker.detect import detect_blobs
+
+    prof = dataclasses.replace(realistic(), hot_spots=0, calibration_error_px=0.0)
+    cam = SimCamera(model, codes_as_arrays(generate_codebook(1)), BIT, seed=1, profile=prof)
+    pose = np.array([[0.1, 0.1, 0.0]])
+    still = detect_blobs(cam.render(pose, 0.0, pose_rate=np.zeros((1, 3))))
+    fast = detect_blobs(cam.render(pose, 0.0, pose_rate=np.array([[0.5, 0.0, 0.0]])))
+    # a robot at 0.5 m/s moves 4 mm = 2.6 px during 8 ms: along x (u) the spots grow
+    assert fast.cov[:, 0].mean() > still.cov[:, 0].mean() + 0.3
+    assert abs(fast.cov[:, 1].mean() - still.cov[:, 1].mean()) < 0.3
+    np.testing.assert_allclose(np.sort(fast.uv[:, 0]), np.sort(still.uv[:, 0]), atol=0.3)
+    # without a pose rate the motion comes from the previous call's poses
+    cam.render(pose, 1.0)
+    moved = pose + [[0.5 / 30, 0.0, 0.0]]
+    implicit = detect_blobs(cam.render(moved, 1.0 + 1 / 30))
+    assert implicit.cov[:, 0].mean() > still.cov[:, 0].mean() + 0.3
+
+
+def test_stamp_jitter_and_bursts_of_dropped_frames(model):
+    from simrobots.camera_effects import realistic
+
+    prof = dataclasses.replace(realistic(), drop_burst_per_frame=0.02)
+    cam = SimCamera(model, codes_as_arrays(generate_codebook(2)), BIT, seed=2, profile=prof)
+    poses = np.array([[0.0, 0.0, 0.0], [0.2, 0.2, 1.0]])
+    got = [cam.capture(poses, k / 30, k) for k in range(600)]
+    kept = [f for f in got if f is not None]
+    jitter = np.array([f.stamp - f.index / 30 for f in kept])
+    assert np.abs(jitter).max() <= 0.003 and jitter.std() > 0.0015
+    assert np.all(np.diff([f.stamp for f in kept]) > 0)
+    lost = np.flatnonzero([f is None for f in got])
+    runs = np.split(lost, np.flatnonzero(np.diff(lost) > 1) + 1)
+    assert len(runs) >= 3 and all(len(r) % 3 == 0 for r in runs)  # whole bursts of 3
+    assert cam.dropped == lost.size
+    ideal_cam = SimCamera(model, codes_as_arrays(generate_codebook(2)), BIT, seed=2)
+    assert ideal_cam.capture(poses, 0.2, 6).stamp == 0.2  # the ideal camera's stamps are exact
+
+
+def test_realistic_recording_of_jpeg_frames_round_trip(model, tmp_path):
+    from simrobots.camera_effects import realistic
+    from simrobots.recording import render_frames, write_recording
+    from tracker.frames import RecordingSource, jpg_name
+
+    cam = SimCamera(model, codes_as_arrays(generate_codebook(4)), BIT, seed=6,
+                    profile=realistic(), drop_frames=[2])  # fmt: skip
+    poses = np.repeat(grid_poses(2)[None, :4], 6, axis=0)
+    stamps = np.arange(6) / 30
+    frames = list(render_frames(cam, poses, stamps))
+    path = write_recording(tmp_path / "jpg", frames, jpeg_quality=95)
+    assert (path / jpg_name(0)).is_file() and not (path / jpg_name(2)).exists()
+    back = list(RecordingSource(path))
+    assert [f.index for f in back] == [f.index for f in frames] == [0, 1, 3, 4, 5]
+    assert [f.stamp for f in back] == [f.stamp for f in frames]  # jittered stamps kept exactly
+    for a, b in zip(frames, back, strict=True):
+        assert np.abs(a.image.astype(int) - b.image).mean() < 1.0  # JPEG q95 of JPEG frames
+    with pytest.raises(ValueError, match="jpeg_quality"):
+        write_recording(tmp_path / "v.mkv", frames, video=True, jpeg_quality=80)

@@ -87,3 +87,53 @@ def test_empty_and_bad_images():
         detect_blobs(np.zeros((10, 10, 3), np.uint8))
     with pytest.raises(ValueError, match="threshold"):
         DetectorConfig(threshold=300)
+
+
+def test_a_window_gradient_and_vignetting_make_no_blobs_and_hide_no_led():
+    """A fixed grey level fails on a lab's background: light from a window rises to 120 grey
+    levels on one side (more than the LEDs' old fixed threshold of 60), vignetting darkens the
+    corners. The local level over the background estimate finds every LED and nothing else."""
+    rng = np.random.default_rng(3)
+    truth = random_centres(rng, 120)
+    h, w = 1024, 1280
+    vv, uu = np.mgrid[0:h, 0:w]
+    ramp = 8.0 + 112.0 * (uu / (w - 1)) ** 1.5
+    vignette = 1.0 - 0.35 * ((uu - 640) ** 2 + (vv - 512) ** 2) / (640**2 + 512**2)
+    img = render_spots(truth, sigma=1.6, peak=600.0, background=0.0) + ramp * vignette
+    img = np.clip(img + rng.normal(0.0, 2.0, img.shape), 0, 255).round().astype(np.uint8)
+    assert np.mean(img[:, -100:]) > 60  # the old fixed threshold: the whole side is a "blob"
+    blobs = detect_blobs(img)
+    assert len(blobs) == len(truth)
+    err = np.linalg.norm(blobs.uv - match(blobs.uv, truth), axis=1)
+    assert err.max() < 0.15
+
+
+def test_leds_15_mm_apart_merged_by_bloom_are_split():
+    """R and C, 10 px apart, with bloom halos that join them above the level: one component,
+    two saturated cores, two blobs at the right places."""
+    h, w = 120, 160
+    vv, uu = np.mgrid[0:h, 0:w].astype(float)
+    img = np.full((h, w), 20.0)
+    centres = np.array([[60.3, 50.6], [70.2, 50.9]])
+    for u, v in centres:
+        r2 = (uu - u) ** 2 + (vv - v) ** 2
+        e = 20.0 * np.exp(-r2 / (2 * 1.0**2)) + 0.6 * np.exp(-r2 / (2 * 4.0**2))
+        img += 255.0 * -np.expm1(-e) * (1 - img / 255.0)
+    img = np.clip(img, 0, 255).round().astype(np.uint8)
+    level = 20 + 52
+    assert img[51, 65] > level  # the bloom joins the two LEDs
+    blobs = detect_blobs(img)
+    assert len(blobs) == 2
+    np.testing.assert_allclose(np.sort(blobs.uv, axis=0), centres, atol=0.25)
+    whole = detect_blobs(img, DetectorConfig(split_area=10**6))  # without splitting: one blob
+    assert len(whole) == 1
+
+
+def test_blob_extent_moments():
+    img = np.zeros((100, 120), np.uint8)
+    cv2.ellipse(img, (60, 50), (12, 3), 0, 0, 360, 255, -1)  # a streak along u
+    b = detect_blobs(img, DetectorConfig(split_area=10**6))
+    assert len(b) == 1
+    uu, vv, uv = b.cov[0]
+    assert uu > 20 * vv / 4 and abs(uv) < 0.5
+    assert uu == pytest.approx(12**2 / 4, rel=0.2) and 1.5 < vv < 4.5  # (a pixelated ellipse)
