@@ -65,17 +65,26 @@ class HotSpots:
         return self.xy[self.learned]
 
     def _zones(self) -> None:
-        """Learned zones: centres, inverse zone matrices, bounding radii (cached per frame)."""
+        """Learned zones: centres, inverse zone matrices, bounding radii (cached per update).
+        A zone's semi-axes are ``reach`` times the spot's standard deviations along its
+        principal axes plus ``led_margin``."""
         cfg = self.cfg
         c = self.cov[self.learned]
-        k2 = cfg.reach**2
-        m2 = cfg.led_margin**2
-        a, b, off = k2 * c[:, 0] + m2, k2 * c[:, 1] + m2, k2 * c[:, 2]
-        det = a * b - off * off
+        xx, yy, xy = c[:, 0], c[:, 1], c[:, 2]
+        mean, diff = 0.5 * (xx + yy), 0.5 * (xx - yy)
+        root = np.sqrt(diff * diff + xy * xy)
+        lam1, lam2 = mean + root, np.maximum(mean - root, 0.0)
+        ang = 0.5 * np.arctan2(2 * xy, xx - yy)
+        a1 = cfg.reach * np.sqrt(np.maximum(lam1, 0.0)) + cfg.led_margin
+        a2 = cfg.reach * np.sqrt(lam2) + cfg.led_margin
+        cs, sn = np.cos(ang), np.sin(ang)
+        # inverse of R diag(a1^2, a2^2) R^T
+        i1, i2 = 1.0 / a1**2, 1.0 / a2**2
         self._zone_c = self.xy[self.learned]
-        self._zone_inv = np.stack([b / det, a / det, -off / det], axis=1)
-        # the ellipse's largest semi-axis
-        self._zone_r = np.sqrt(0.5 * (a + b) + np.sqrt(0.25 * (a - b) ** 2 + off * off))
+        self._zone_inv = np.stack(
+            [cs * cs * i1 + sn * sn * i2, sn * sn * i1 + cs * cs * i2, cs * sn * (i1 - i2)], axis=1
+        )
+        self._zone_r = a1
         self._zone_tree = cKDTree(self._zone_c) if self._zone_c.shape[0] else None
 
     def in_zone(self, points: np.ndarray) -> np.ndarray:

@@ -294,8 +294,8 @@ class TrackManager:
     def _births(self, pairs: Pairs, matched: np.ndarray, used: np.ndarray, t: float) -> np.ndarray:
         cfg = self.cfg
         if len(pairs):
-            clean = ~pairs.hot_end & ~pairs.hot_a & ~pairs.hot_b
-            cand = np.flatnonzero(~matched & (pairs.c_side != 0) & clean)
+            # C seen beside one end only (a hot zone at the other end's C place is no C)
+            cand = np.flatnonzero(~matched & (pairs.c_side != 0) & ~pairs.hot_end)
         else:
             cand = np.zeros(0, np.int64)
         if cand.size:
