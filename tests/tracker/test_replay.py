@@ -55,3 +55,39 @@ def test_replay_equals_live(recorded, tmp_path, video):
     assert all(same(a, b) for a, b in zip(live, replayed, strict=True))
     assert live[-1].locked.sum() == N  # the comparison covers locked poses
     assert live_trk.counters == replay_trk.counters
+
+
+def test_replay_of_a_jpeg_folder_from_the_command_line(tmp_path, capsys):
+    """`swarmstage replay` of a folder of JPEG frames (a realistic camera's MJPEG frames with
+    their jittered stamps): the robots are tracked and their locked poses written."""
+    import csv
+
+    from simrobots.camera_effects import realistic
+    from swarmstage.cli import main
+    from swarmstage.config import load_fleet
+    from tracker.frames import jpg_name
+
+    fleet = load_fleet()
+    n = len(fleet.robots)
+    model = CameraModel(load_arena().camera)
+    t = np.arange(75) / 30.0
+    poses = fleet_trajectories(n, t, seed=8, extent=0.5)
+    cam = SimCamera.from_config(load_arena().camera, fleet, seed=9, profile=realistic())
+    frames = [f for k in range(t.size) if (f := cam.capture(poses[k], t[k], k)) is not None]
+    rec = write_recording(tmp_path / "jpg", frames, jpeg_quality=90)
+    assert (rec / jpg_name(0)).is_file() and not list(rec.glob("*.png"))
+    out = tmp_path / "poses.csv"
+    assert main(["replay", str(rec), "--poses-out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"{len(frames)} frames tracked, 0 bad frames skipped" in text
+    with out.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    last = [r for r in rows if int(r["frame"]) == frames[-1].index]
+    assert sorted(int(r["id"]) for r in last) == fleet.ids.tolist()  # all locked by the end
+    row_of = {int(i): k for k, i in enumerate(fleet.ids.tolist())}
+    for r in rows:
+        k, i = int(r["frame"]), row_of[int(r["id"])]
+        stamp = next(f.stamp for f in frames if f.index == k)
+        assert float(r["stamp"]) == stamp  # the jittered stamps, as recorded
+        assert np.hypot(float(r["x"]) - poses[k, i, 0], float(r["y"]) - poses[k, i, 1]) < 0.006
+    assert model.width == 1280
