@@ -37,6 +37,7 @@ class HotSpotConfig:
     presence: float = 0.8  # ... in at least this fraction of the frames
     forget_time: float = 1.0  # a spot (candidate or learned) unseen this long is forgotten
     max_spots: int = 4096  # candidates kept at most (the oldest are dropped first)
+    raster: float = 0.0005  # m: cell of the raster the zones are looked up in
 
     def __post_init__(self) -> None:
         if not (self.radius > 0 and self.learn_time > 0 and self.forget_time > 0):
@@ -57,6 +58,10 @@ class HotSpots:
         self.frames = np.zeros(0, dtype=np.int64)  # frames seen in this streak
         self.learned = np.zeros(0, dtype=bool)
         self._frame_times: list[float] = []  # recent frame stamps (presence denominators)
+        self._zone_key: tuple[bytes, bytes] | None = None
+        self._zone_cells = np.zeros(0, dtype=np.int64)
+        self._raster_origin = np.zeros(2)
+        self._raster_size = (0, 0)
         self._zones()
 
     @property
@@ -85,30 +90,52 @@ class HotSpots:
             [cs * cs * i1 + sn * sn * i2, sn * sn * i1 + cs * cs * i2, cs * sn * (i1 - i2)], axis=1
         )
         self._zone_r = a1
-        self._zone_tree = cKDTree(self._zone_c) if self._zone_c.shape[0] else None
+        key = (self._zone_c.tobytes(), self._zone_inv.tobytes())
+        if key != self._zone_key:  # redraw only when the zones changed
+            self._zone_key = key
+            self._draw_raster()
 
     def in_zone(self, points: np.ndarray) -> np.ndarray:
-        """(p,) bool: points (p, 2) m inside a learned hot spot's zone."""
+        """(p,) bool: points (p, 2) m inside a learned hot spot's zone (a lookup in the sorted
+        cells of a ``raster`` m grid that the zones cover, drawn when the zones change)."""
         out = np.zeros(points.shape[0], dtype=bool)
-        if points.shape[0] == 0 or self._zone_tree is None:
+        cells = self._zone_cells
+        if points.shape[0] == 0 or cells.size == 0:
             return out
-        reach = float(self._zone_r.max())
-        d1, _ = self._zone_tree.query(points, k=1, distance_upper_bound=reach)
-        close = np.flatnonzero(np.isfinite(d1))  # most points are nowhere near a hot spot
-        if close.size == 0:
-            return out
-        p = points[close]
-        k = min(4, self._zone_c.shape[0])
-        d, j = self._zone_tree.query(p, k=k, distance_upper_bound=reach)
-        d, j = d.reshape(p.shape[0], k), j.reshape(p.shape[0], k)
-        near = np.isfinite(d)
-        j = np.where(near, j, 0)
-        e = p[:, None, :] - self._zone_c[j]
-        inv = self._zone_inv[j]
-        q = inv[..., 0] * e[..., 0] ** 2 + inv[..., 1] * e[..., 1] ** 2
-        q += 2 * inv[..., 2] * e[..., 0] * e[..., 1]
-        out[close] = np.any(near & (q <= 1.0), axis=1)
+        ij = np.floor((points - self._raster_origin) / self.cfg.raster).astype(np.int64)
+        w, h = self._raster_size
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+        key = ij[ok, 1] * w + ij[ok, 0]
+        pos = np.minimum(np.searchsorted(cells, key), cells.size - 1)
+        out[ok] = cells[pos] == key
         return out
+
+    def _draw_raster(self) -> None:
+        """The cells (of a ``raster`` grid over the zones' bounding box) whose centres lie in a
+        zone, as sorted linear indices."""
+        self._zone_cells = np.zeros(0, dtype=np.int64)
+        c = self._zone_c
+        if c.shape[0] == 0:
+            return
+        step = self.cfg.raster
+        r = self._zone_r
+        lo = (c - r[:, None]).min(axis=0) - step
+        hi = (c + r[:, None]).max(axis=0) + step
+        w, h = (int(v) for v in np.ceil((hi - lo) / step))
+        cells = []
+        for k in range(c.shape[0]):  # a few spots, when they change
+            i0 = np.maximum(np.floor((c[k] - r[k] - lo) / step).astype(np.int64), 0)
+            i1 = np.minimum(np.ceil((c[k] + r[k] - lo) / step).astype(np.int64), [w, h])
+            gx = lo[0] + (np.arange(i0[0], i1[0]) + 0.5) * step - c[k, 0]
+            gy = lo[1] + (np.arange(i0[1], i1[1]) + 0.5) * step - c[k, 1]
+            inv = self._zone_inv[k]
+            q = (inv[0] * gx[None, :] ** 2 + inv[1] * gy[:, None] ** 2
+                 + 2 * inv[2] * gx[None, :] * gy[:, None])  # fmt: skip
+            yy, xx = np.nonzero(q <= 1.0)
+            cells.append((yy + i0[1]) * w + (xx + i0[0]))
+        self._zone_cells = np.unique(np.concatenate(cells))
+        self._raster_origin = lo
+        self._raster_size = (w, h)
 
     def match(self, xy: np.ndarray) -> np.ndarray:
         """(m,) bool: blobs at ``xy`` (m, 2) inside a learned hot spot's zone."""
@@ -144,8 +171,11 @@ class HotSpots:
             # a spot seen again: count the frame (once), follow it slowly
             uniq, first = np.unique(js, return_index=True)
             src = np.flatnonzero(hit)[first]
-            self.xy[uniq] += 0.1 * (pts[src] - self.xy[uniq])
-            self.cov[uniq] += 0.1 * (pcov[src] - self.cov[uniq])
+            # candidates follow their blob slowly; learned spots stay put (they are static)
+            move = ~self.learned[uniq]
+            mu, ms = uniq[move], src[move]
+            self.xy[mu] += 0.1 * (pts[ms] - self.xy[mu])
+            self.cov[mu] += 0.1 * (pcov[ms] - self.cov[mu])
             self.frames[uniq] += 1
             self.last[uniq] = t
             restart = uniq[reset[src]]
