@@ -382,7 +382,10 @@ class SimCamera:
         )
         weight = lit.astype(np.float64) / S
         bloom = p.bloom_fraction * gain * weight.sum(axis=0)
-        return self._realistic.render(uv, weight, gain, nominal, mid_uv, bloom)
+        radius = np.concatenate(
+            [np.full(m, p.led_spot_radius_px), [r.radius_px or p.led_spot_radius_px for r in refl]]
+        )
+        return self._realistic.render(uv, weight, gain, nominal, mid_uv, bloom, radius)
 
     def capture(self, poses: np.ndarray, t: float, index: int) -> Frame | None:
         """:meth:`render` wrapped in a Frame (None when dropped). The stamp is ``t`` plus the

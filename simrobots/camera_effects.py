@@ -369,12 +369,15 @@ class RealisticRenderer:
         nominal: np.ndarray,
         bloom_uv: np.ndarray,
         bloom: np.ndarray,
+        radius_px: np.ndarray | None = None,
     ) -> np.ndarray:
         """One frame. Spots: ``uv`` (S, m, 2) sub-exposure centres (pixels) of m spots,
         ``weight`` (S, m) the fraction of the exposure each sub-exposure is lit (sums to the lit
         fraction), ``gain`` (m,) peak core exposure, ``nominal`` (m,) the exposure that sets
-        the core's size (a dimmer LED makes a smaller saturated disc); ``bloom_uv`` (m, 2),
-        ``bloom`` (m,) the bloom's centre and peak exposure. Returns (H, W) uint8."""
+        the core's size (a dimmer LED makes a smaller saturated disc), ``radius_px`` (m,) the
+        core's half-intensity radius at ``nominal`` (default the profile's
+        ``led_spot_radius_px``); ``bloom_uv`` (m, 2), ``bloom`` (m,) the bloom's centre and
+        peak exposure. Returns (H, W) uint8."""
         p = self.profile
         B = JPEG_BLOCK
         rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
@@ -390,10 +393,12 @@ class RealisticRenderer:
         ok &= (centre[:, 1] > -30) & (centre[:, 1] < self.height + 30)
         if m == 0 or not ok.any():
             return np.ascontiguousarray(frame[: self.height, : self.width])
+        if radius_px is None:
+            radius_px = np.full(m, p.led_spot_radius_px)
         uv, weight, gain, nominal = uv[:, ok], weight[:, ok], gain[ok], nominal[ok]
-        bloom_uv, bloom = bloom_uv[ok], bloom[ok]
+        bloom_uv, bloom, radius_px = bloom_uv[ok], bloom[ok], np.asarray(radius_px)[ok]
         m = gain.shape[0]
-        sigma = p.led_spot_radius_px / np.sqrt(
+        sigma = radius_px / np.sqrt(
             2.0 * np.log(np.maximum(nominal, 1.01 * math.log(2.0)) / math.log(2.0))
         )
         sb = p.bloom_sigma_px
