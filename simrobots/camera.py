@@ -50,7 +50,7 @@ from simrobots.camera_effects import (
 from tracker.camera_model import CameraModel, apply_homography
 from tracker.frames import Frame
 
-# LED positions in the body frame, metres, in the order R, F, C (DESIGN 5).
+# LED positions in the body frame, metres, in the order R, F, C (docs/architecture.md section 5).
 LED_BODY = np.array([[-0.018, 0.0], [0.018, 0.0], [-0.018, 0.015]], dtype=np.float64)
 LED_R, LED_F, LED_C = 0, 1, 2
 LED_NAMES = "RFC"

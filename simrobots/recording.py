@@ -1,4 +1,5 @@
-"""Write recordings in the DESIGN 11 format (read them with ``tracker.frames.RecordingSource``).
+"""Write recordings in the format of docs/architecture.md section 11 (read them with
+``tracker.frames.RecordingSource``).
 
 - PNG folder: ``frame_{index:06d}.png`` (8-bit grey, lossless) + ``frames.csv`` (``index,stamp``).
 - JPEG folder (``jpeg_quality``): ``frame_{index:06d}.jpg`` + ``frames.csv``, as the frames of an

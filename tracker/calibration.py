@@ -1,4 +1,5 @@
-"""Arena calibration from reference LEDs (DESIGN 5, 11): find them, match them, fit the homography.
+"""Arena calibration from reference LEDs (docs/architecture.md sections 5, 11): find them,
+match them, fit the homography.
 
 The intrinsics ``K`` and distortion ``dist`` are taken as known (measured once per camera, e.g.
 with a chessboard and ``cv2.calibrateCamera``); what moves when the camera is bumped is the

@@ -1,4 +1,5 @@
-"""The overhead camera's geometry (DESIGN 11): LED-plane metres <-> distorted image pixels.
+"""The overhead camera's geometry (docs/architecture.md section 11): LED-plane metres <->
+distorted image pixels.
 
 Forward (arena -> image): the homography ``H`` maps LED-plane metres ``(x, y, 1)`` to undistorted
 pixels ``(u', v', 1)``; ``K^-1`` turns those into normalised camera coordinates, OpenCV's lens model

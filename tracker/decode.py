@@ -1,4 +1,4 @@
-"""ID decoding of the blinking C LED (DESIGN 5), vectorised over track slots.
+"""ID decoding of the blinking C LED (docs/architecture.md section 5), vectorised over track slots.
 
 Every frame each track slot gives one C sample: 1 (C seen), 0 (the R/F pair seen, C not), or -1,
 an *erasure* (the track was not seen: occluded, frame dropped). The C LED plays its cyclic codeword

@@ -4,7 +4,7 @@ A :class:`Frame` is one monochrome uint8 image (H, W) with its index and time st
 are iterables of frames with ``close()``, usable as context managers, and count what they hand out
 (``frames``) and what they had to drop as bad input (``skipped``, each one logged with its reason).
 
-Recording layout (DESIGN 11):
+Recording layout (docs/architecture.md section 11):
 
 - a folder holding ``frames.csv`` (header ``index,stamp``; one row per frame, index an integer,
   stamp in seconds) and ``frame_000000.png``, ``frame_000001.png``, ... named by that index

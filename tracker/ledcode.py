@@ -1,4 +1,5 @@
-"""The blinking ID code of the C LED (DESIGN 5): validation and a codebook generator.
+"""The blinking ID code of the C LED (docs/architecture.md section 5): validation and a
+codebook generator.
 
 A codeword is a string of ``L`` characters ``'0'``/``'1'`` (``'1'`` = C LED on), played cyclically
 with an arbitrary phase. A codebook is valid when
@@ -41,7 +42,8 @@ CAPACITY: dict[int, int] = {}
 
 
 class CodeError(ValueError):
-    """A codeword or codebook breaks a rule of DESIGN 5; the message names the code(s) and rule."""
+    """A codeword or codebook breaks a rule of docs/architecture.md section 5; the message names
+    the code(s) and rule."""
 
 
 def _bits(code: str) -> np.ndarray:
@@ -99,7 +101,8 @@ def check_codeword(code: str) -> None:
 
 
 def validate_codebook(codes: Sequence[str]) -> None:
-    """Check every rule of DESIGN 5 (module docstring); raise CodeError naming the offenders.
+    """Check every rule of docs/architecture.md section 5 (module docstring); raise CodeError
+    naming the offenders.
 
     Vectorised: ``n`` codes of length ``L`` cost one (n, n, L) comparison per rotation.
     """
@@ -211,7 +214,8 @@ def capacity(max_length: int = 18) -> dict[int, int]:
 
 
 def generate_codebook(n: int, *, length: int | None = None) -> list[str]:
-    """``n`` codewords meeting DESIGN 5, of the shortest length that fits (or of ``length``).
+    """``n`` codewords meeting docs/architecture.md section 5, of the shortest length that fits
+    (or of ``length``).
 
     Deterministic. Raises CodeError when ``length`` is given and too short for ``n`` codes, or
     when ``n`` would need more than :data:`MAX_LENGTH` bits.

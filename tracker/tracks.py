@@ -1,4 +1,5 @@
-"""Robots from blobs: R/F pairing with the C LED, association to tracks, coasting (DESIGN 5).
+"""Robots from blobs: R/F pairing with the C LED, association to tracks, coasting
+(docs/architecture.md section 5).
 
 Geometry, in the robot's body frame (x forward, y left), metres: R = (-0.018, 0), F = (+0.018, 0)
 always lit, C = (-0.018, +0.015) blinking the ID code. In arena metres (after undistortion and

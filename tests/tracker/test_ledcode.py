@@ -49,7 +49,7 @@ def test_generated_codebooks_meet_every_rule_for_1_to_120_robots():
         validate_codebook(codes)  # the validator's own checks
         L = len(codes[0])
         lengths[n] = L
-        # independent brute-force checks of DESIGN 5 on a sample of pairs
+        # independent brute-force checks of docs/architecture.md section 5 on a sample of pairs
         for c in codes:
             assert len(c) == L
             assert max_zero_run(c) <= 3, c
