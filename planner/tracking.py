@@ -25,6 +25,7 @@ Forward driving only (v >= 0).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Protocol
 
@@ -252,12 +253,50 @@ def _convex_inside(eps: float, robot: RobotLike, vertices: int, samples: int = 3
     return poly * min(1.0, ratio) * (1.0 - 1e-4)
 
 
-@lru_cache(maxsize=16)
-def _table(robot_key: tuple, vertices: int) -> tuple[np.ndarray, np.ndarray]:
+def _compute_table(robot_key: tuple, vertices: int) -> tuple[np.ndarray, np.ndarray]:
     robot = _KeyRobot(*robot_key)
     grid = np.linspace(0.0, robot.max_tracking_error, EPS_GRID_SIZE)
     polys = np.stack([_convex_inside(float(e), robot, vertices) for e in grid[1:]])
     return grid[1:], polys
+
+
+def _table_file(robot_key: tuple, vertices: int):
+    """Where the table of a robot type is kept between runs (beside the compiled kernels'
+    cache, in this package's __pycache__): named by a hash of the robot key, the vertex count,
+    the grid size and this module's source, so any change recomputes it."""
+    import hashlib
+    from pathlib import Path
+
+    here = Path(__file__)
+    digest = hashlib.sha256(
+        repr((robot_key, vertices, EPS_GRID_SIZE)).encode() + here.read_bytes()
+    ).hexdigest()[:20]
+    return here.parent / "__pycache__" / f"ahv_table_{digest}.npy"
+
+
+@lru_cache(maxsize=16)
+def _table(robot_key: tuple, vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """(grid, polygons), computed once per robot type (seconds: hundreds of convex hulls and
+    containment checks) and kept on disk; an unreadable or unwritable cache only costs time."""
+    try:
+        path = _table_file(robot_key, vertices)
+        data = np.load(path)
+        if data.shape == (EPS_GRID_SIZE - 1, vertices * 2 + 1):
+            return data[:, 0].copy(), data[:, 1:].reshape(-1, vertices, 2).copy()
+    except (OSError, ValueError):
+        pass
+    grid, polys = _compute_table(robot_key, vertices)
+    try:
+        import os
+        import tempfile
+
+        path.parent.mkdir(exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npy", delete=False) as f:
+            np.save(f, np.column_stack([grid, polys.reshape(grid.size, -1)]))
+        os.replace(f.name, path)  # atomic: parallel test workers may write it at once
+    except OSError:
+        pass
+    return grid, polys
 
 
 class _KeyRobot:
@@ -281,6 +320,42 @@ def _key(robot: RobotLike) -> tuple:
         float(robot.max_tracking_error),
         float(robot.orientation_time),
     )
+
+
+@dataclass(frozen=True)
+class PolygonTable:
+    """The precomputed P_AHV polygons of one robot type, robot frame (heading +x).
+
+    grid (G,) m: the eps values; vertices (G, K, 2) m/s, CCW; edge_dir (G, K, 2): unit
+    direction of the edge from vertex k to k+1 ((1, 0) for a zero-length edge);
+    edge_len (G, K) m/s: its length. A rotation keeps the unit directions and the lengths, a
+    scale (eps below the grid) the directions: what the compiled NH-ORCA kernel uses instead of
+    normalising every edge of every robot's polygon on every tick.
+    """
+
+    grid: np.ndarray
+    vertices: np.ndarray
+    edge_dir: np.ndarray
+    edge_len: np.ndarray
+
+
+@lru_cache(maxsize=16)
+def _polygon_table(robot_key: tuple, vertices: int) -> PolygonTable:
+    grid, polys = _table(robot_key, vertices)
+    e = np.roll(polys, -1, axis=1) - polys
+    length = np.hypot(e[..., 0], e[..., 1])
+    ok = length > 0.0
+    direction = np.where(ok[..., None], e / np.where(ok, length, 1.0)[..., None], [1.0, 0.0])
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (grid, polys, direction, length)]
+    for a in arrays:
+        a.setflags(write=False)
+    return PolygonTable(*arrays)
+
+
+def polygon_table(robot: RobotLike, *, vertices: int = 16) -> PolygonTable:
+    """The precomputed P_AHV table that trackable_polygon_local looks robots up in (cached
+    per robot type and vertex count)."""
+    return _polygon_table(_key(robot), int(vertices))
 
 
 def trackable_polygon_local(eps: np.ndarray, robot: RobotLike, *, vertices: int = 16) -> np.ndarray:
