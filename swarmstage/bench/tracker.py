@@ -84,7 +84,7 @@ def spin_in_place(
 
 
 def scaled_camera(camera: Any, scale: float) -> Any:
-    """The arena camera for an arena ``scale`` times larger (``swarmstage.launch.camera_for``'s
+    """The arena camera for an arena ``scale`` times larger (``swarmstage.stack.camera_for``'s
     rule: an s times larger sensor behind an s times longer lens, the same pixels per metre)."""
     import dataclasses
 

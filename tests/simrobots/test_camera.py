@@ -271,7 +271,7 @@ def test_ideal_is_the_default_and_legacy_options_override(model):
 
 
 def _fleet(n):
-    from swarmstage.launch import fleet_for
+    from swarmstage.stack import fleet_for
 
     return fleet_for(n)
 
