@@ -9,8 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from swarmstage.ideal_loop import run_ideal
 from swarmstage.shows import load_show
-from swarmstage.sim import SimOptions, run_ideal
+from swarmstage.simulation import SimOptions
 
 
 def _check_run(result, *, bound_factor=2.0, pad=2.0):
@@ -44,6 +45,7 @@ def test_paper_show_small_fleets(epuck, robots):
     np.testing.assert_allclose(np.diff(tr["t"]), epuck.control_period, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_paper_show_fifty_robots(epuck):
     show = load_show("paper", robots=50)
     assert show.scale == pytest.approx(np.sqrt(5.0))
