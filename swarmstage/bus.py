@@ -60,6 +60,7 @@ class Keys:
     show: str  # queryable: ShowRequest -> ShowReply, operator -> planner
     show_state: str  # ShowReply, planner -> listeners: the show's state after each change
     clock: str  # ClockMsg, simrobots -> all
+    obstacles: str  # ObstaclesMsg, tracker / motion capture / simulator -> planner, monitor
     truth: str  # PosesMsg (frame = control tick), simulator -> measurement: the true poses
     alive_all: str  # every liveliness token of the arena
 
@@ -94,6 +95,7 @@ def keys(arena: str = "arena0") -> Keys:
         show=f"{base}/show",
         show_state=f"{base}/show/state",
         clock=f"{base}/clock",
+        obstacles=f"{base}/obstacles",
         truth=f"{base}/sim/truth",
         alive_all=f"{base}/alive/*",
     )

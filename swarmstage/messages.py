@@ -78,6 +78,12 @@ PATTERNS_PATTERN = struct.Struct("<3BI")  # r, g, b, polyline count -> 7 bytes
 PATTERNS_POLYLINE = struct.Struct("<BI")  # closed, point count -> 5 bytes, then count x (f32, f32)
 PATTERNS_POINT = np.dtype([("x", "<f4"), ("y", "<f4")])
 
+OBSTACLES_MAGIC = b"SSOB"
+OBSTACLES_HEADER = struct.Struct("<4sHId")  # magic, version, count, stamp -> 18 bytes
+OBSTACLES_RECORD = np.dtype(
+    [("id", "<u2"), ("x", "<f4"), ("y", "<f4"), ("vx", "<f4"), ("vy", "<f4"), ("radius", "<f4")]
+)  # 22 bytes
+
 NO_GOAL = -1
 """GoalsMsg.assignment value of a robot without a goal."""
 NO_STEP = -1
@@ -795,3 +801,73 @@ MESSAGE_TYPES: tuple[type, ...] = (
     PatternsMsg,
 )
 """Every bus message class; each has ``MAGIC``, ``encode()`` and ``decode(data)``."""
+
+
+# --------------------------------------------------------------------------------------------
+# Moving obstacles SSOB
+
+
+@dataclass(frozen=True, eq=False)
+class ObstaclesMsg(_Message):
+    """Moving obstacles (a person, a cart, a robot that has no locked ID yet) as disks that do
+    not react (tracker / an outside motion-capture system / the simulator -> planner, monitor;
+    docs/architecture.md section 13).
+
+    stamp: time of the measurement, s (sim time in simulation); ids (k,) uint16 (the sender's
+    own numbering, not robot ids); positions (k, 2) float64 m; velocities (k, 2) float64 m/s;
+    radii (k,) float64 m, > 0. The planner drops a message older than 0.5 s.
+    """
+
+    stamp: float
+    ids: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    radii: np.ndarray
+
+    MAGIC: ClassVar[bytes] = OBSTACLES_MAGIC
+
+    def __post_init__(self) -> None:
+        k = np.asarray(self.ids).shape[0] if np.ndim(self.ids) == 1 else -1
+        if k < 0:
+            raise ValueError(f"ids: expected shape (k,), got {np.shape(self.ids)}")
+        _set(
+            self,
+            stamp=_check_stamp(self.stamp),
+            ids=_as(self.ids, np.uint16, (k,), "ids"),
+            positions=_as(self.positions, np.float64, (k, 2), "positions"),
+            velocities=_as(self.velocities, np.float64, (k, 2), "velocities"),
+            radii=_as(self.radii, np.float64, (k,), "radii"),
+        )
+        if not (_f32_ok(self.positions).all() and _f32_ok(self.velocities).all()):
+            raise ValueError("obstacles: a position or velocity is not finite (or > f32)")
+        if not (_f32_ok(self.radii).all() and np.all(self.radii > 0.0)):
+            raise ValueError("obstacles: every radius must be finite and > 0 m")
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+    def encode(self) -> bytes:
+        rec = np.empty(len(self), OBSTACLES_RECORD)
+        rec["id"] = self.ids
+        rec["x"], rec["y"] = self.positions[:, 0], self.positions[:, 1]
+        rec["vx"], rec["vy"] = self.velocities[:, 0], self.velocities[:, 1]
+        rec["radius"] = self.radii
+        head = OBSTACLES_HEADER.pack(OBSTACLES_MAGIC, VERSION, len(self), self.stamp)
+        return head + rec.tobytes()
+
+    @classmethod
+    def decode(cls, data: Any) -> Self:
+        name = "obstacles"
+        view, (_, _, count, stamp) = _header(name, data, OBSTACLES_MAGIC, OBSTACLES_HEADER)
+        need = OBSTACLES_HEADER.size + count * OBSTACLES_RECORD.itemsize
+        _expect_length(name, view, need, f"count {count}")
+        _finite_stamp(name, "stamp", stamp)
+        rec = np.frombuffer(view, OBSTACLES_RECORD, count, OBSTACLES_HEADER.size)
+        positions = np.stack([rec["x"], rec["y"]], axis=1).astype(np.float64)
+        velocities = np.stack([rec["vx"], rec["vy"]], axis=1).astype(np.float64)
+        radii = rec["radius"].astype(np.float64)
+        if not (np.isfinite(positions).all() and np.isfinite(velocities).all()):
+            raise PayloadError(f"{name}: a position or velocity is not finite")
+        if not (np.isfinite(radii).all() and np.all(radii > 0.0)):
+            raise PayloadError(f"{name}: a radius is not finite and > 0")
+        return cls(stamp, rec["id"].copy(), positions, velocities, radii)

@@ -406,3 +406,56 @@ def test_random_bytes_after_a_valid_magic_only_raise_payload_error(tail, magic):
             cls.decode(raw)
         except PayloadError:
             pass
+
+
+def test_obstacles_round_trip_and_layout():
+    import struct as _struct
+
+    from swarmstage.messages import ObstaclesMsg
+
+    msg = ObstaclesMsg(
+        12.5,
+        ids=[3, 7],
+        positions=[[0.1, -0.2], [0.5, 0.25]],
+        velocities=[[0.1, 0.0], [0.0, -0.05]],
+        radii=[0.045, 0.2],
+    )
+    data = msg.encode()
+    assert len(data) == 18 + 22 * 2
+    assert data[:4] == b"SSOB"
+    magic, version, count, stamp = _struct.unpack_from("<4sHId", data, 0)
+    assert (version, count, stamp) == (1, 2, 12.5)
+    i, x, y, vx, vy, r = _struct.unpack_from("<Hfffff", data, 18 + 22)
+    assert i == 7 and (x, y, vx, vy) == pytest.approx((0.5, 0.25, 0.0, -0.05))
+    assert r == pytest.approx(0.2)
+    back = ObstaclesMsg.decode(data)
+    assert np.allclose(back.positions, msg.positions) and np.allclose(back.radii, msg.radii, 1e-6)
+    assert (
+        list(back.ids) == [3, 7]
+        and len(
+            ObstaclesMsg.decode(
+                ObstaclesMsg(0.0, [], np.zeros((0, 2)), np.zeros((0, 2)), []).encode()
+            )
+        )
+        == 0
+    )
+
+
+def test_obstacles_rejects_bad_payloads():
+    from swarmstage.messages import ObstaclesMsg, PayloadError
+
+    good = ObstaclesMsg(1.0, [1], [[0.0, 0.0]], [[0.0, 0.0]], [0.1]).encode()
+    with pytest.raises(PayloadError, match="truncated"):
+        ObstaclesMsg.decode(good[:-1])
+    with pytest.raises(PayloadError, match="trailing"):
+        ObstaclesMsg.decode(good + b"\0")
+    bad_radius = bytearray(good)
+    bad_radius[18 + 18 : 18 + 22] = np.float32(-0.1).tobytes()
+    with pytest.raises(PayloadError, match="radius"):
+        ObstaclesMsg.decode(bytes(bad_radius))
+    nan_x = bytearray(good)
+    nan_x[18 + 2 : 18 + 6] = np.float32(np.nan).tobytes()
+    with pytest.raises(PayloadError, match="not finite"):
+        ObstaclesMsg.decode(bytes(nan_x))
+    with pytest.raises(ValueError, match="radius"):
+        ObstaclesMsg(1.0, [1], [[0.0, 0.0]], [[0.0, 0.0]], [0.0])
