@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -171,10 +170,7 @@ def test_patterns_too_close_for_their_goals():
 def test_large_counts_are_fast_and_good(n):
     # a disk sized for a 0.16 m spacing, as a scaled show would be
     p = P.disk((0, 0), math.sqrt(n * 0.16**2 * HEX / math.pi), RED)
-    t = time.perf_counter()
-    g = generate_goals([p], n, seed=3)
-    elapsed = time.perf_counter() - t
-    assert elapsed < 10.0  # ~0.3 s and ~1.5 s on the reference machine
+    g = generate_goals([p], n, seed=3)  # its time is `swarmstage bench`'s (planner section)
     assert cvt_energy(g.positions, p) <= 0.086
     assert min_distance_ratio(g.positions, p) >= 0.65
     assert all_inside(g.positions, p)

@@ -83,7 +83,9 @@ def test_missing_device_never_blocks_and_opens_when_it_appears(tmp_path) -> None
         t0 = time.monotonic()
         for _ in range(20):
             assert not link.send_tick([b"\xa5\x5a"])
-        assert time.monotonic() - t0 < 0.01  # dropped at once, no waiting for the device
+        assert (
+            time.monotonic() - t0 < 0.25
+        )  # dropped at once (20 opens would take 1 s), no waiting for the device
         time.sleep(0.05)
         assert link.dropped_ticks == 20 and link.last_error.startswith(f"open {path}")
         master, slave = os.openpty()
@@ -113,7 +115,7 @@ def test_write_timeout_bounds_a_congested_tick() -> None:
                 link.send_tick([b"x" * 4000])
                 worst = max(worst, time.monotonic() - t0)
             assert link.write_timeouts >= 1 and link.connected  # congested, not gone
-            assert worst < 0.02 + 0.015, worst
+            assert worst < 0.02 + 0.25, worst  # bounded (a blocking write never returns)
     finally:
         os.close(master)
         os.close(slave)

@@ -1,5 +1,4 @@
 import dataclasses
-import time
 
 import cv2
 import numpy as np
@@ -149,18 +148,17 @@ def test_sensor_noise_statistics(model):
 
 
 @pytest.mark.parametrize("n", [10, 100])
-def test_render_time(model, n):
+def test_render_repeats_for_the_same_time(model, n):
     codes = codes_as_arrays(generate_codebook(n))
     rng = np.random.default_rng(0)
     poses = np.column_stack([rng.uniform(-0.7, 0.7, (n, 2)), rng.uniform(-3, 3, n)])
     cam = SimCamera(model, codes, BIT, seed=0)
     cam.render(poses, 0.0)
-    times = []
-    for k in range(10):
-        t0 = time.perf_counter()
-        cam.render(poses, k / 30)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 0.1  # s per 1280x1024 frame (~15 ms on the lab PC)
+    # the render time per frame is `swarmstage bench`'s (tracker section, render_ms); here the
+    # frame itself: the sensor's size, and n robots' lit LEDs above the background
+    frame = cam.render(poses, 1 / 30)
+    assert frame.shape == (1024, 1280) and frame.dtype == np.uint8
+    assert int((frame > 200).sum()) >= n
 
 
 def test_bad_arguments(model):

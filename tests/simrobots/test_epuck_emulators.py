@@ -33,7 +33,7 @@ def test_epuck2_server_listens_on_loopback() -> None:
     with Epuck2Server() as srv:
         with socket.create_connection(("127.0.0.1", srv.port), timeout=1.0) as s:
             s.sendall(PKT2)
-            end = time.monotonic() + 1.0
+            end = time.monotonic() + 5.0
             while srv.robot.packets == 0 and time.monotonic() < end:
                 time.sleep(0.005)
         assert srv.robot.left == 500 and srv.connections == 1

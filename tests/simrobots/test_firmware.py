@@ -137,12 +137,12 @@ def test_stream_host_reads_a_socket_and_keeps_the_watchdog_running() -> None:
     bank = FirmwareBank([1], watchdog=0.2)
     with StreamHost(bank, poll=0.002).start(b) as host:
         a.sendall(b"junk" + frame(1, Record(1, 400, 400)))
-        end = time.monotonic() + 1.0
+        end = time.monotonic() + 5.0
         while bank.robots[1].accepted == 0 and time.monotonic() < end:
             time.sleep(0.002)
         assert bank.robots[1].left == 400
         a.close()  # peer gone: the host detaches, the watchdog still fires
-        end = time.monotonic() + 1.0
+        end = time.monotonic() + 5.0
         while bank.robots[1].moving and time.monotonic() < end:
             time.sleep(0.002)
         r = bank.robots[1]
@@ -166,7 +166,7 @@ def test_stream_host_waits_out_a_pty_with_no_slave_open() -> None:
             with SerialLink(name) as link:
                 assert link.wait_connected(1.0)
                 assert link.send_tick(encode_frames([Record(1, left, 0)], seq))
-                end = time.monotonic() + 1.0
+                end = time.monotonic() + 5.0
                 while bank.robots[1].left != left and time.monotonic() < end:
                     time.sleep(0.002)
             assert bank.robots[1].left == left

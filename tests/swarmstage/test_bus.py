@@ -228,9 +228,7 @@ def test_zenoh_binding_exposes_shared_memory():
 def test_bench_section_quick():
     from swarmstage.bench import bus as bench
 
-    t0 = time.perf_counter()
     report = bench.run(quick=True)
-    assert time.perf_counter() - t0 < 15
     assert report["codec"]["poses_50"]["bytes"] == 22 + 50 * 19
     assert report["codec"]["frame_1280x1024"]["bytes"] == 26 + 1280 * 1024
     assert report["latency"]["poses_50"]["n"] == 50

@@ -238,16 +238,12 @@ def test_show_request_rules():
     assert ShowRequest.decode(ShowRequest("load", text=toml).encode()).text == toml
 
 
-def test_frame_decode_is_fast_for_a_full_camera_frame():
-    import time
-
+def test_frame_decode_is_zero_copy_for_a_full_camera_frame():
     image = np.random.default_rng(0).integers(0, 256, (1024, 1280), dtype=np.uint8)
     data = FrameMsg(frame=1, stamp=0.0, image=image).encode()
-    t0 = time.perf_counter()
-    for _ in range(100):
-        back = FrameMsg.decode(data)
-    per = (time.perf_counter() - t0) / 100
-    assert per < 1e-3  # zero-copy: well under a millisecond for 1.3 MB
+    back = FrameMsg.decode(data)
+    # a view into the payload, not a 1.3 MB copy (its speed is in `swarmstage bench`)
+    assert np.shares_memory(back.image, np.frombuffer(data, np.uint8))
     assert np.array_equal(back.image, image)
 
 

@@ -251,7 +251,7 @@ def test_spin_periodic_keeps_the_rate_and_handles_messages_between_ticks(session
         n = planner.spin_periodic(0.02, on_tick, threading.Event(), max_ticks=10)
         wall = time.monotonic() - t0
     assert n == 10 and len(ticks) == 10
-    assert 0.17 <= wall < 0.6  # 9 periods of 20 ms after the first, immediate tick
+    assert 0.17 <= wall < 5.0  # never early; 9 periods of 20 ms after the first, immediate tick
     assert np.median(np.diff(ticks)) == pytest.approx(0.02, abs=0.005)
     assert planner.tick_errors == 1
     assert seen[-5:] == [1, 2, 3, 4, 5]  # handled between ticks

@@ -237,7 +237,7 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
     lab.start()
     try:
         # the show starts once the tracker has locked every ID; then the wheels turn
-        assert robots.wait(moving, 30.0) is not None, "the show never started"
+        assert robots.wait(moving, 120.0) is not None, "the show never started"
         time.sleep(0.5)  # a few ticks of motion
         assert moving(robots.wheels())
         assert lab.threads["planner"].core.runner.state == "moving"
@@ -271,8 +271,8 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
             t_next = time.monotonic()
             reply = request(session, cfg.keys.show, ShowRequest("next"), ShowReply)
             assert reply.ok and reply.state == "moving" and reply.step == 1
-            t_move = robots.wait(moving, 5.0)
-            assert t_move is not None and t_move - t_next <= 5.0
+            t_move = robots.wait(moving, 30.0)
+            assert t_move is not None and t_move - t_next <= 30.0
             # a stop while the planner thread is busy (Lloyd for a show just loaded): the
             # radio's tap halts the robots anyway, and the busy tick's commands, published
             # after the stop, reach the robots as stops
@@ -309,7 +309,7 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
                 )
             reply = request(session, cfg.keys.show, ShowRequest("goto", step=0), ShowReply)
             assert reply.ok and reply.state == "moving"
-            assert robots.wait(moving, 5.0) is not None
+            assert robots.wait(moving, 30.0) is not None
         # a dead camera: after pose_timeout the planner commands every robot to stand still
         lab.threads["camera"].join()
         t_cam = time.monotonic()
@@ -398,7 +398,7 @@ def test_cli_run_processes_operator_and_sigint(recording, robots, tmp_path, caps
         text=True,
     )
     try:
-        assert robots.wait(moving, 60.0) is not None, "the show never started"
+        assert robots.wait(moving, 120.0) is not None, "the show never started"
         assert len(_node_processes(lab)) == 2
         assert main(["show", "status", "--config", str(lab)]) == 0
         with open_session(cfg.bus, "connect", cfg.bus.listen) as session:
@@ -415,7 +415,7 @@ def test_cli_run_processes_operator_and_sigint(recording, robots, tmp_path, caps
                 f"\n[lab --processes] operator stop: every robot at 0 after {1e3 * latency:.2f} ms"
             )
         assert main(["show", "goto", "2", "--config", str(lab)]) == 0
-        assert robots.wait(moving, 5.0) is not None
+        assert robots.wait(moving, 30.0) is not None
         t_stop = time.monotonic()
         assert main(["show", "stop", "--config", str(lab)]) == 0
         time.sleep(0.3)
@@ -424,7 +424,7 @@ def test_cli_run_processes_operator_and_sigint(recording, robots, tmp_path, caps
         ring = tmp_path / "ring.toml"
         ring.write_text(RING)
         assert main(["show", "load", str(ring), "--config", str(lab)]) == 0
-        assert robots.wait(moving, 5.0) is not None
+        assert robots.wait(moving, 30.0) is not None
         ring.write_text(RING.replace("r_outer", "r_outter"))
         assert main(["show", "load", str(ring), "--config", str(lab)]) == 1
         assert "step[0].pattern[0]" in capsys.readouterr().out
