@@ -26,7 +26,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -240,13 +240,21 @@ class RecordingSource:
         return Frame(int(index), float(stamp), image)
 
     def __iter__(self) -> Iterator[Frame]:
-        if self.kind == "png":
-            yield from self._iter_png()
-        else:
-            yield from self._iter_video()
+        return self.select(None)
 
-    def _iter_png(self) -> Iterator[Frame]:
+    def select(self, keep: Callable[[int, float], bool] | None) -> Iterator[Frame]:
+        """The frames for which ``keep(index, stamp)`` is true, in order; the others are passed
+        over without decoding (a player that has fallen behind catches up at once instead of
+        spending a decode on every frame it then drops). ``None`` keeps every frame."""
+        if self.kind == "png":
+            yield from self._iter_png(keep)
+        else:
+            yield from self._iter_video(keep)
+
+    def _iter_png(self, keep: Callable[[int, float], bool] | None) -> Iterator[Frame]:
         for index, stamp in zip(self.indices.tolist(), self.stamps.tolist(), strict=True):
+            if keep is not None and not keep(index, stamp):
+                continue
             file = self.path / png_name(index)
             if not file.is_file():
                 jpg = self.path / jpg_name(index)
@@ -262,7 +270,7 @@ class RecordingSource:
             if frame is not None:
                 yield frame
 
-    def _iter_video(self) -> Iterator[Frame]:
+    def _iter_video(self, keep: Callable[[int, float], bool] | None) -> Iterator[Frame]:
         self.close()
         cap = cv2.VideoCapture(str(self.path))
         if not cap.isOpened():
@@ -272,7 +280,10 @@ class RecordingSource:
             for k, (index, stamp) in enumerate(
                 zip(self.indices.tolist(), self.stamps.tolist(), strict=True)
             ):
-                ok, image = cap.read()
+                if keep is not None and not keep(index, stamp):
+                    ok, image = cap.grab(), None  # advance without decoding
+                else:
+                    ok, image = cap.read()
                 if not ok:
                     missing = len(self) - k
                     self.skipped += missing
@@ -281,6 +292,8 @@ class RecordingSource:
                         self.path, k, self.sidecar.name, len(self), missing,
                     )  # fmt: skip
                     return
+                if image is None:
+                    continue
                 frame = self._accept(index, stamp, _to_mono(image))
                 if frame is not None:
                     yield frame

@@ -83,23 +83,31 @@ class CameraNode:
         period = float(np.median(np.diff(stamps))) if stamps.size > 1 else 1.0 / 30.0
         span = float(stamps[-1] - stamps[0]) + period  # one pass, s
         frames_per_pass = int(src.indices[-1]) + 1
-        t0: float | None = None
         s0 = float(stamps[0])
+        t0: list[float] = []  # monotonic time of the recording's stamp s0, set by frame 1
+
+        def due_of(stamp: float) -> float:
+            rel = stamp - s0 + self.loops * span
+            if not t0:
+                t0.append(time.monotonic() - rel)
+            return t0[0] + rel
+
+        def on_time(_index: int, stamp: float) -> bool:
+            # decided before the frame is decoded: a late frame costs no decode, so a player
+            # that fell behind (a loaded machine) catches up instead of staying behind
+            if time.monotonic() - due_of(stamp) > self.max_lag:
+                self.late += 1
+                return False
+            return True
+
         while not stop.is_set():
-            for frame in src:
+            for frame in src.select(on_time):
                 if stop.is_set():
                     return
-                rel = frame.stamp - s0 + self.loops * span
-                if t0 is None:
-                    t0 = time.monotonic() - rel
-                due = t0 + rel
+                due = due_of(frame.stamp)
                 left = due - time.monotonic()
-                if left > 0:
-                    if stop.wait(left):
-                        return
-                elif -left > self.max_lag:
-                    self.late += 1
-                    continue
+                if left > 0 and stop.wait(left):
+                    return
                 yield Frame(frame.index + self.loops * frames_per_pass, due, frame.image)
             if not self.loop or src.frames == 0:
                 return

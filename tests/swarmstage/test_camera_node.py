@@ -113,3 +113,36 @@ def test_camera_node_live_source_stamps_and_sizes(tmp_path):
 
     cam, got, _ = _collect(bus, loopback_endpoint(free_port()), k, build_wrong, 5.0)
     assert got == [] and cam.source.skipped == 8
+
+
+def test_a_recording_player_that_fell_behind_catches_up_without_decoding(tmp_path, monkeypatch):
+    """A stall (a loaded machine) makes the frames due meanwhile late: they are dropped before
+    they are decoded, so the next frame goes out on time instead of every later one being late."""
+    import tracker.frames as frames_module
+    from swarmstage.nodes.camera_node import CameraNode
+
+    rec = noise_recording(tmp_path / "rec", n=60)  # 3 s at 20 fps
+    decoded: list[str] = []
+    imread = cv2.imread
+    monkeypatch.setattr(
+        frames_module.cv2, "imread", lambda f, *a: decoded.append(f) or imread(f, *a)
+    )
+    bus, k = BusConfig(), keys("labtest")
+    with open_session(bus, "listen", loopback_endpoint(free_port())) as session:
+        node = Node("camera", session, k)
+        cam = CameraNode(node, RecordingSource(rec), width=64, height=48, max_lag=0.1)
+        stop = threading.Event()
+        out = []
+        for frame in cam.frames(stop):
+            out.append((frame.index, frame.stamp, time.monotonic()))
+            if frame.index == 0:
+                time.sleep(1.0)  # frames 1..~18 fall due meanwhile
+            if len(out) == 6:
+                break
+        node.close()
+    first_after = out[1]
+    assert first_after[0] >= 15, out  # the stalled second's frames were passed over
+    assert cam.late == first_after[0] - 1
+    assert len(decoded) == len(out)  # only the frames that went out were decoded
+    for index, due, sent in out[1:]:
+        assert sent - due < 0.5, (index, sent - due)  # on time again (up to a loaded wait)
