@@ -111,6 +111,7 @@ class Planner:
         stamp: float,
         *,
         active: np.ndarray | None = None,
+        fresh: np.ndarray | None = None,
         moving: MovingObstacles | tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         obstacles: ObstacleSet | Sequence[np.ndarray] | None = None,
     ) -> Commands:
@@ -121,6 +122,10 @@ class Planner:
             stamp: time of the poses, s.
             active: (n,) bool, False for robots the planner cannot control (failed, lost):
                 they get no goal, v = w = 0, and the others avoid them as static obstacles.
+            fresh: (n,) bool, False for robots whose pose is not fresh (not detected in the
+                latest frame beyond a short coast, or an ID not verified; docs/architecture.md
+                section 13): they keep their goal but get v = w = 0 this tick, and the others
+                avoid them as static obstacles at their last pose until they are fresh again.
             moving: discs that do not react (people, carts, unidentified robots): positions
                 (k, 2) m, velocities (k, 2) m/s, radii (k,) m; every robot avoids them alone.
             obstacles: static obstacles for this tick instead of the planner's own.
@@ -134,7 +139,9 @@ class Planner:
         if self.velocities is None or self.velocities.shape[0] != n:
             self.velocities = np.zeros((n, 2))
             self.assignment = np.full(n, -1, dtype=np.int64)
-        self.velocities[~active] = 0.0
+        # robots that may move this tick: controlled and on a fresh pose
+        drive = active if fresh is None else active & np.asarray(fresh, bool)
+        self.velocities[~drive] = 0.0
         self.active = active
 
         positions = np.where(np.isfinite(poses[:, :2]), poses[:, :2], 0.0)
@@ -185,7 +192,7 @@ class Planner:
                 perturbed[known],
                 self.robot,
                 dt=self.robot.control_period,
-                static=~active[known],
+                static=~drive[known],
                 obstacles=self.obstacles if obstacles is None else obstacles,
                 moving=moving,
             )
@@ -193,9 +200,9 @@ class Planner:
             w[known] = result.w
             holonomic[known] = result.holonomic
             eps[known] = result.eps
-        v[~active] = 0.0
-        w[~active] = 0.0
-        holonomic[~active] = 0.0
+        v[~drive] = 0.0
+        w[~drive] = 0.0
+        holonomic[~drive] = 0.0
         self.velocities = holonomic.copy()
         distance = np.full(n, np.nan)
         distance[has_goal] = np.linalg.norm(goal_pos[has_goal] - positions[has_goal], axis=1)

@@ -30,6 +30,7 @@ class SimOptions:
     step_timeout_factor: float = 4.0  # the show runner's: a step times out after
     step_timeout_pad: float = 30.0  # factor * bound + pad s (planner.showrun)
     realtime: bool = False
+    camera: str = "realistic"  # the simulated camera's profile (full loop): realistic | ideal
 
 
 def make_world(robot: RobotType, show: LoadedShow, robots: int, options: SimOptions):

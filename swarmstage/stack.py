@@ -106,14 +106,24 @@ def check_tracking(
     return model
 
 
-def make_tracker(fleet: FleetConfig, arena: ArenaFile, **sources: str | Path) -> Any:
+def make_tracker(
+    fleet: FleetConfig, arena: ArenaFile, *, exposure: float = 0.0, **sources: str | Path
+) -> Any:
     """A tracker.Tracker for the fleet's codes through the arena's camera, validated by
-    :func:`check_tracking` (``sources``: its fleet_source and arena_source, for errors)."""
+    :func:`check_tracking` (``sources``: its fleet_source and arena_source, for errors).
+    ``exposure``: the camera's exposure time, s (the LED code's edges shift by half of it)."""
     from tracker.tracker import Tracker
 
     model = check_tracking(fleet, arena, **sources)
     codes = [r.code for r in fleet.robots]
-    return Tracker(model, codes, fleet.ids.tolist(), fleet.bit_period, fps=float(arena.camera.fps))
+    return Tracker(
+        model,
+        codes,
+        fleet.ids.tolist(),
+        fleet.bit_period,
+        fps=float(arena.camera.fps),
+        exposure=exposure,
+    )
 
 
 def fleet_for(robots: int) -> FleetConfig:
@@ -179,10 +189,12 @@ class Stack:
     step_timeout: tuple[float, float] = (4.0, 30.0)
     planner_state: str | None = None
     lab: LabConfig | None = None
+    sim_camera: str = "realistic"
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        _ = self.camera_profile  # an unknown profile name: a ValueError naming the choices
         if not self.endpoint:
             self.endpoint = self.bus.listen
 
@@ -196,9 +208,11 @@ class Stack:
         seed: int = 0,
         endpoint: str | None = None,
         step_timeout: tuple[float, float] = (4.0, 30.0),
+        camera: str = "realistic",
     ) -> Stack:
         """The simulated stack: ``robots`` robots (config/fleet.toml when it has that many,
-        else generated codes), the show's (scaled) arena seen by a camera scaled with it."""
+        else generated codes), the show's (scaled) arena seen by a camera scaled with it,
+        rendered with the ``camera`` profile (realistic | ideal)."""
         fleet = fleet_for(robots)
         generated = len(load_fleet().robots) != robots
         return cls(
@@ -213,6 +227,7 @@ class Stack:
             endpoint=endpoint or "",
             fleet_source="<generated codebook>" if generated else "config/fleet.toml",
             step_timeout=step_timeout,
+            sim_camera=camera,
         )
 
     @classmethod
@@ -236,6 +251,19 @@ class Stack:
             all_stop_repeats=config.all_stop_repeats,
             lab=config,
         )
+
+    @property
+    def camera_profile(self) -> Any:
+        """The simulated camera's simrobots.camera_effects.CameraProfile (sim backend)."""
+        from simrobots.camera_effects import profile_named
+
+        return profile_named(self.sim_camera)
+
+    @property
+    def exposure(self) -> float:
+        """s, the camera's exposure time the tracker is told: the simulated camera's profile
+        in simulation; 0 (unknown, treated as instantaneous) on the lab PC."""
+        return float(self.camera_profile.exposure_s) if self.backend == "sim" else 0.0
 
     @property
     def keys(self) -> Keys:
@@ -269,7 +297,8 @@ class Stack:
             return [*args, "--config", str(self.lab.path.resolve())]
         show = self.show.source or self.show.show.name
         args += ["--robots", str(len(self.fleet.robots)), "--seed", str(self.seed)]
-        return [*args, "--show", show, "--robot-type", self.robot.name, "--lockstep"]
+        args += ["--show", show, "--robot-type", self.robot.name, "--camera", self.sim_camera]
+        return [*args, "--lockstep"]
 
     def load_request(self, text: str):
         """An operator's "load": a show name, a show file (relative to the lab config, or
@@ -322,9 +351,13 @@ class Stack:
         from swarmstage.nodes.tracker_node import TrackerNode
 
         tracker = make_tracker(
-            self.fleet, self.arena, fleet_source=self.fleet_source, arena_source=self.arena_source
+            self.fleet,
+            self.arena,
+            exposure=self.exposure,
+            fleet_source=self.fleet_source,
+            arena_source=self.arena_source,
         )
-        return TrackerNode(node, tracker, lockstep=self.lockstep)
+        return TrackerNode(node, tracker, lockstep=self.lockstep, robot_radius=self.robot.radius)
 
     def planner(self, node: Node):
         """Poses -> commands. It primes every step's goals and the NH-ORCA tables when built."""

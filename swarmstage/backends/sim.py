@@ -10,6 +10,7 @@ and measures on the truth, and the world's referee (100 Hz) gives the contacts.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
@@ -68,11 +69,14 @@ def run_sim(
     """Run ``stack`` (a sim stack, Stack.for_sim) until the show ends, ``options.duration`` or
     a hard time limit. ``nodes``: where the tracker, planner and radio run: "threads" of this
     process, "processes" (``swarmstage node``), or "elsewhere" (started by hand: the radio pty
-    is printed). ``on_tick(ctx, tick, t)`` is called before each tick."""
+    is printed). ``on_tick(ctx, tick, t)`` is called before each tick. The camera profile is
+    ``options.camera``: the stack follows it (its tracker is told the profile's exposure)."""
     from swarmstage.nodes.sim_node import SimNode
 
     if nodes not in WHERE:
         raise ValueError(f"nodes must be one of {WHERE}, got {nodes!r}")
+    if stack.sim_camera != options.camera:
+        stack = dataclasses.replace(stack, sim_camera=options.camera)
     robot, show = stack.robot, stack.show
     world, rng = make_world(robot, show, len(stack.fleet.robots), options)
     camera = sim_camera(stack, options)
@@ -167,14 +171,22 @@ def run_sim(
 
 
 def sim_camera(stack: Stack, options: SimOptions) -> Any:
-    """The simulated overhead camera of a run (the one place its model is chosen): the stack's
-    (scaled) calibration, the fleet's LED codes, seeded from the run's seed."""
+    """The simulated overhead camera of a run (the one place its model is chosen): the
+    profile ``options.camera`` (docs/architecture.md section 14), the stack's (scaled)
+    calibration, the fleet's LED codes, seeded from the run's seed. Under the realistic
+    profile the frames are rendered by a camera that differs from that calibration by the
+    profile's calibration error (1 px RMS, ``perturbed_camera`` seeded like the camera): the
+    tracker keeps the nominal calibration, as a lab's tracker keeps its calibration file."""
     from simrobots.camera import SimCamera
+    from simrobots.camera_effects import profile_named
 
+    profile = profile_named(options.camera)
     # a bank of noise frames (~84 MB at 1280x1024), fewer of them for larger sensors
     bank = max(2, int(16 / stack.show.scale**2))
+    if not profile.is_ideal:
+        bank = min(bank, profile.noise_bank_frames)
     return SimCamera.from_config(
-        stack.arena.camera, stack.fleet, seed=options.seed + 2, noise_bank=bank
+        stack.arena.camera, stack.fleet, profile=profile, seed=options.seed + 2, noise_bank=bank
     )
 
 
@@ -198,6 +210,7 @@ def run_full(
         seed=options.seed,
         endpoint=endpoint,
         step_timeout=(options.step_timeout_factor, options.step_timeout_pad),
+        camera=options.camera,
     )
     return run_sim(stack, options, nodes="processes" if processes else "threads", **kw)
 

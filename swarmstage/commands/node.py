@@ -30,6 +30,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--robot-type", default="epuck")
     p.add_argument(
+        "--camera",
+        choices=("realistic", "ideal"),
+        default="realistic",
+        help="simulation: the simulated camera's profile (the tracker is told its exposure)",
+    )
+    p.add_argument(
         "--lockstep",
         action="store_true",
         help="simulation: answer the sim's clock ticks instead of the wall clock",
@@ -53,7 +59,9 @@ def build_stack(args: argparse.Namespace):
         return Stack.for_lab(load_lab(args.config), endpoint=args.endpoint)
     robot = load_robot_type(args.robot_type)
     show = load_show(args.show, robots=args.robots, check_goals=False)
-    stack = Stack.for_sim(robot, show, args.robots, seed=args.seed, endpoint=args.endpoint)
+    stack = Stack.for_sim(
+        robot, show, args.robots, seed=args.seed, endpoint=args.endpoint, camera=args.camera
+    )
     if not args.lockstep:
         # a simulated fleet's nodes on the wall clock (no simulator's ticks to follow)
         stack = dataclasses.replace(stack, backend="lab")
@@ -77,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
 
         if stack.lab is not None:
             raise SystemExit("swarmstage node sim: a simulator has no lab config")
-        result = run_sim(stack, SimOptions(seed=args.seed), nodes="elsewhere")
+        options = SimOptions(seed=args.seed, camera=stack.sim_camera)
+        result = run_sim(stack, options, nodes="elsewhere")
         print(json.dumps(result.summary(), default=float), flush=True)
         return 0 if result.completed and result.contacts == 0 else 1
     try:

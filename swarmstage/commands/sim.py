@@ -67,6 +67,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="full (default): camera frames, tracker, planner and SSR1 radio over the bus; "
         "ideal: planner on true poses, commands straight to the world",
     )
+    p.add_argument(
+        "--camera",
+        choices=("realistic", "ideal"),
+        default="realistic",
+        help="the simulated camera (full loop): realistic (default: bloom, noise, ambient "
+        "light, hot spots, JPEG, stamp jitter, dropped frames, a 1 px calibration error) or "
+        "ideal (perfect blobs, exact calibration)",
+    )
     p.add_argument("--processes", action="store_true", help="one process per node (full loop)")
     p.add_argument(
         "--endpoint",
@@ -111,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
         fail=tuple(args.fail),
         wheel_noise_rel=args.noise,
         realtime=args.realtime,
+        camera=args.camera,
     )
     progress = Progress("sim", enabled=False if args.quiet else None)
     try:
@@ -118,7 +127,14 @@ def run(args: argparse.Namespace) -> int:
             from swarmstage.backends.sim import run_sim
             from swarmstage.stack import Stack
 
-            stack = Stack.for_sim(robot, show, args.robots, seed=args.seed, endpoint=args.endpoint)
+            stack = Stack.for_sim(
+                robot,
+                show,
+                args.robots,
+                seed=args.seed,
+                endpoint=args.endpoint,
+                camera=args.camera,
+            )
             result = run_sim(
                 stack,
                 options,

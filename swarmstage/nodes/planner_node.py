@@ -6,6 +6,16 @@ have arrived (TickGate); on the lab PC it ticks on the wall clock at the control
 ``pose_timeout`` commands every robot to stand still until poses come again (a dead camera or
 tracker never leaves robots driving on stale poses).
 
+Stale poses and unidentified robots (docs/architecture.md section 13): a robot whose pose is not
+fresh -- not detected for more than ``stale_after`` (0.25 s: the tracker's age of its row plus
+the age of the poses message at the tick), or its ID not verified (locked) -- keeps its goal but
+is commanded v = w = 0 on the next tick, and the others avoid it as a static obstacle at its
+last pose; it moves again on the first tick its track is fresh and locked. A robot the tracker
+has lost (not valid) is inactive: no goal, a static obstacle at its last pose. Robot-shaped
+detections without an ID (``obstacles``, swarmstage.nodes.tracker_node) are disks every robot
+avoids alone (Planner.step(moving=...)); the newest message is used while it is at most
+``obstacle_max_age`` (0.5 s) older than the tick.
+
 After every change of the show (start, converged, timeout, next, goto, load, stop, finished)
 it publishes its state (the ShowReply a "status" request would get, ``message`` = the reason)
 on ``show/state``: the measurement listener learns there which steps timed out.
@@ -32,6 +42,7 @@ from swarmstage.messages import (
     ClockMsg,
     CommandsMsg,
     GoalsMsg,
+    ObstaclesMsg,
     PatternOutline,
     PatternsMsg,
     PosesMsg,
@@ -56,6 +67,9 @@ class PlannerNode:
     state_path: file where the show step survives a planner restart.
     pose_timeout: s (wall clock only): older poses stop every robot; None: never.
     step_timeout: (factor, pad) of the show runner's step timeout (planner.showrun).
+    stale_after: s, the longest a robot's pose may go without a detection before the robot
+        is stopped (module docstring).
+    obstacle_max_age: s, an obstacles message older than this at a tick is not used.
     """
 
     def __init__(
@@ -72,7 +86,11 @@ class PlannerNode:
         state_path: str | Path | None = None,
         pose_timeout: float | None = None,
         step_timeout: tuple[float, float] = (4.0, 30.0),
+        stale_after: float = 0.25,
+        obstacle_max_age: float = 0.5,
     ) -> None:
+        if not stale_after >= 0 or not obstacle_max_age >= 0:
+            raise ValueError("stale_after and obstacle_max_age must be >= 0 s")
         self.node = node
         self.robot = robot
         self.ids = np.asarray(ids, np.int64)
@@ -97,6 +115,15 @@ class PlannerNode:
         self.poses = np.full((n, 3), np.nan)  # last known pose per robot, fleet order
         self.valid = np.zeros(n, bool)  # seen now or coasting
         self.ever_locked = np.zeros(n, bool)
+        self.stale_after = float(stale_after)
+        self.age = np.full(n, np.inf)  # s since the last detection, at the poses' stamp
+        self.locked = np.zeros(n, bool)  # ID verified in the latest poses
+        self.held = 0  # robot-ticks commanded to stand still on a stale pose
+        self.obstacle_max_age = float(obstacle_max_age)
+        self.obstacles: ObstaclesMsg | None = None  # the newest obstacles message
+        self.obstacle_ticks = 0  # ticks that avoided at least one obstacle disk
+        self.obstacles_dropped = 0  # ticks whose newest obstacles were too old to use
+        self.obstacles_behind = 0  # poses that came before the obstacles of their frame
         self.last_stamp = 0.0
         self.first_stamp: float | None = None
         self.tick = 0
@@ -104,6 +131,8 @@ class PlannerNode:
         self.ticks = 0
         self.unknown_ids = 0  # pose rows for ids outside the fleet
         k = node.keys
+        # obstacles before poses: the tracker publishes a frame's obstacles first
+        node.subscribe(k.obstacles, ObstaclesMsg, self.on_obstacles, latest_only=not lockstep)
         node.subscribe(k.poses, PosesMsg, self.on_poses, latest_only=not lockstep)
         if lockstep:
             node.subscribe(k.clock, ClockMsg, self.on_clock)
@@ -140,12 +169,50 @@ class PlannerNode:
         self.valid[:] = False
         self.valid[r] = msg.valid[locked]
         self.ever_locked[r] = True
+        # freshness: rows in doubt (not locked) keep their last verified pose, stopped
+        self.age[:] = np.inf
+        self.age[r] = msg.age[locked]
+        self.locked[:] = False
+        self.locked[r] = True
         self.last_stamp = float(msg.stamp)
+        if self.obstacles is not None and self.obstacles.stamp < self.last_stamp:
+            self.obstacles_behind += 1
         if self.first_stamp is None:
             self.first_stamp = self.last_stamp
         if self.lockstep:
             self.gate.on_frame(msg.frame)
             self._answer_due()
+
+    def on_obstacles(self, msg: ObstaclesMsg) -> None:
+        if self.obstacles is None or msg.stamp >= self.obstacles.stamp:
+            self.obstacles = msg
+
+    def fresh(self, stamp: float) -> np.ndarray:
+        """(n,) bool: robots whose pose at ``stamp`` (s) is fresh: ID verified, on a live
+        track, detected at most ``stale_after`` s before (the row's age plus the poses'
+        age at the tick)."""
+        lag = max(0.0, stamp - self.last_stamp)
+        return self.locked & self.valid & (self.age + lag <= self.stale_after)
+
+    def moving_obstacles(self, stamp: float, fresh: np.ndarray):
+        """The newest obstacle disks for the tick at ``stamp`` (s), or None: a message more
+        than ``obstacle_max_age`` older than the tick is dropped; a disk on a fresh robot's
+        own position (its centre within a robot radius) is that robot and is left out."""
+        msg = self.obstacles
+        if msg is None or len(msg) == 0:
+            return None
+        if stamp - msg.stamp > self.obstacle_max_age:
+            self.obstacles_dropped += 1
+            return None
+        keep = np.ones(len(msg), bool)
+        if fresh.any():
+            own = self.poses[fresh, :2]
+            d = np.linalg.norm(msg.positions[:, None, :] - own[None, :, :], axis=2)
+            keep = d.min(axis=1) >= self.robot.radius
+        if not keep.any():
+            return None
+        self.obstacle_ticks += 1
+        return (msg.positions[keep], msg.velocities[keep], msg.radii[keep])
 
     def on_clock(self, msg: ClockMsg) -> None:
         self.gate.on_clock(msg)
@@ -187,8 +254,12 @@ class PlannerNode:
             else:
                 self._apply(self.runner.start(stamp), tick)
         # lost robots (locked once, not valid now) stand still: static obstacles at their last
-        # known pose; never-seen robots have no pose at all
-        cmds = self.planner.step(self.poses, stamp, active=self.valid)
+        # known pose; never-seen robots have no pose at all. Robots on a stale pose keep their
+        # goal and stand still too; unidentified robots are disks everyone avoids alone.
+        fresh = self.fresh(stamp)
+        self.held += int(np.count_nonzero(self.valid & ~fresh))
+        moving = self.moving_obstacles(stamp, fresh)
+        cmds = self.planner.step(self.poses, stamp, active=self.valid, fresh=fresh, moving=moving)
         step = self.runner.step if self.runner.state in ("moving", "holding") else NO_STEP
         change = self.runner.update(stamp, cmds.distance, cmds.goal_index >= 0)
         self.node.publish(

@@ -124,6 +124,7 @@ class SimNode:
         self.frame = -1
         self.last_published = -1
         self.last_published_at = 0.0  # perf_counter when the last frame went out
+        self.last_frame_msg: FrameMsg | None = None
         self.frame_at: dict[int, float] = {}  # tick -> perf_counter of the frame it answers
         self.alive: AliveWatcher | None = None  # the nodes on the bus, while running
         self.started = False  # the planner has started the show
@@ -168,11 +169,15 @@ class SimNode:
         self.events_applied.append((kind, t, list(robots)))
 
     def publish_frame(self) -> None:
+        """Capture and publish the next camera frame: the camera's stamp (the realistic
+        profile jitters it), nothing for a dropped frame (the realistic profile drops bursts)."""
         self.frame += 1
-        image = self.camera.render(self.world.poses, self.world.time)
-        if image is None:  # a dropped frame: the camera never delivered it
+        frame = self.camera.capture(self.world.poses, self.world.time, self.frame)
+        if frame is None:  # a dropped frame: the camera never delivered it
             return
-        self.node.publish(self.node.keys.frame, FrameMsg(self.frame, self.world.time, image))
+        msg = FrameMsg(frame.index, frame.stamp, frame.image)
+        self.node.publish(self.node.keys.frame, msg)
+        self.last_frame_msg = msg
         self.last_published = self.frame
         self.last_published_at = time.perf_counter()
 
@@ -269,11 +274,8 @@ class SimNode:
         first = self.clock.tick
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if self.last_published >= 0:
-                image = self.camera.render(self.world.poses, self.world.time)
-                if image is not None:
-                    msg = FrameMsg(self.last_published, self.world.time, image)
-                    self.node.publish(self.node.keys.frame, msg)
+            if self.last_frame_msg is not None:
+                self.node.publish(self.node.keys.frame, self.last_frame_msg)
             clock = ClockMsg(first, self.clock.time, self.robot.control_period, self.last_published)
             self.node.publish(self.node.keys.clock, clock)
             if self._wait(lambda: self.clock.barrier.has(first), 0.5):
