@@ -1,0 +1,172 @@
+"""Randomized full-loop campaign on the realistic camera (docs/architecture.md sections 13, 14):
+congested transitions (a bar to a bar crossing it, a ring to a small disk, a disk to a ring),
+6 to 30 robots, robots picked up and put down mid-transition (the paper's Fig. 7): zero contacts
+and every step converging. 20 episodes by default (small counts, two-step shows), 200 with
+`pytest --campaign`.
+
+Each episode is one full loop (SimCamera frames over zenoh on a free loopback port, the tracker,
+the planner, SSR1 through a pty to the firmware emulators). The pick-up is scheduled from the
+measurement listener's view of the show: a given time after the second step started.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from planner import patterns as P
+from planner.goals import CapacityError, generate_goals
+from planner.show import Show, Step
+from swarmstage.backends.sim import run_sim
+from swarmstage.bus import loopback_endpoint
+from swarmstage.config import load_arena
+from swarmstage.shows import LoadedShow
+from swarmstage.simulation import SimOptions
+from swarmstage.stack import Stack
+
+TRANSITIONS = ("bar-to-crossing-bar", "ring-to-small-disk", "disk-to-ring")
+MIN_SPACING = 0.11  # e-puck diameter + 2 eps_max, m
+DEFAULT_EPISODES = 20
+CAMPAIGN_EPISODES = 200
+CHUNKS = 4  # separate test items so pytest-xdist spreads the campaign over the workers
+
+
+@dataclass(frozen=True)
+class Episode:
+    index: int
+    robots: int
+    transition: str
+    show: LoadedShow
+    perturb_after: float  # s after the second step started
+    perturb_fraction: float
+
+
+def _fits(patterns, n: int) -> bool:
+    try:
+        generate_goals(patterns, n, seed=0, min_spacing=MIN_SPACING)
+    except CapacityError:
+        return False
+    return True
+
+
+def congested_show(kind: str, n: int, rng: np.random.Generator) -> LoadedShow:
+    """A two-step show for n robots whose second step makes them cross or crowd: a bar to a
+    bar crossing it at 60-120 degrees, a ring to a disk as small as fits, a disk to a ring
+    around it."""
+    scale = max(1.0, float(np.sqrt(n / 10.0)))
+    arena = load_arena().arena.scaled(scale)
+    half = float(arena.half_extent[0])
+    a, b = (100, 200, 255), (255, 120, 40)
+    if kind == "bar-to-crossing-bar":
+        angle = float(rng.uniform(0, np.pi))
+        cross = angle + float(rng.uniform(np.pi / 3, 2 * np.pi / 3))
+        width = MIN_SPACING
+        while True:  # as thin as the robots fit in (with room for the goal seeds' spread)
+            bars = [
+                P.rectangle((0.0, 0.0), (1.5 * half, width), c, angle=t)
+                for c, t in ((a, angle), (b, cross))
+            ]
+            if all(_fits((p,), n + 2) for p in bars):
+                break
+            width *= 1.25
+        first, second = (bars[0],), (bars[1],)
+    elif kind == "ring-to-small-disk":
+        radius = 0.1 * half
+        while not _fits((P.disk((0.0, 0.0), radius, b),), n + 2):
+            radius *= 1.1
+        first = (P.ring((0.0, 0.0), 0.6 * half, 0.75 * half, a),)
+        second = (P.disk((0.0, 0.0), radius, b),)
+    elif kind == "disk-to-ring":
+        radius = 0.1 * half
+        while not _fits((P.disk((0.0, 0.0), radius, a),), n + 2):
+            radius *= 1.1
+        first = (P.disk((0.0, 0.0), radius, a),)
+        second = (P.ring((0.0, 0.0), 0.6 * half, 0.75 * half, b),)
+    else:
+        raise ValueError(f"no transition {kind!r}")
+    steps = (Step("first", 0.5, first), Step("second", 0.5, second))
+    return LoadedShow(show=Show(name=kind, robots=n, steps=steps), scale=scale, arena=arena)
+
+
+def draw_episode(index: int, *, campaign: bool) -> Episode:
+    """Episode ``index``: its robots (6-10 by default, 6-30 in the campaign), transition, show
+    and pick-up, all from its own seed."""
+    rng = np.random.default_rng([2011, 9, index])
+    n = int(rng.integers(6, 31 if campaign else 11))
+    kind = TRANSITIONS[index % len(TRANSITIONS)]
+    return Episode(
+        index=index,
+        robots=n,
+        transition=kind,
+        show=congested_show(kind, n, rng),
+        perturb_after=float(rng.uniform(0.5, 2.5)),
+        perturb_fraction=float(rng.uniform(0.1, 0.3)),
+    )
+
+
+def run_episode(robot, episode: Episode, *, camera: str = "realistic"):
+    """One full-loop run of ``episode``; returns (RunResult, time of the pick-up or None)."""
+    stack = Stack.for_sim(
+        robot,
+        episode.show,
+        episode.robots,
+        seed=episode.index,
+        endpoint=loopback_endpoint(),
+        step_timeout=(3.0, 15.0),
+        camera=camera,
+    )
+    events: dict[str, float] = {}
+
+    def hook(ctx, tick: int, t: float) -> None:
+        m = ctx.measure
+        if "second" not in events and m is not None and m.step == 1:
+            events["second"] = t
+            events["perturb"] = t + episode.perturb_after
+            # the simulator applies it at the first tick at or after that time
+            ctx.sim.events.perturbs.append((events["perturb"], episode.perturb_fraction))
+
+    options = SimOptions(
+        seed=episode.index, camera=camera, step_timeout_factor=3.0, step_timeout_pad=15.0
+    )
+    result = run_sim(stack, options, on_tick=hook)
+    return result, events.get("perturb")
+
+
+def failures_of(result, episode: Episode, perturbed_at: float | None) -> list:
+    stuck = [t.name for t in result.transitions if t.stuck or t.time is None]
+    bad = (
+        result.contacts
+        or stuck
+        or not result.completed
+        or result.wheel_limit_breaches
+        or perturbed_at is None
+    )
+    if not bad:
+        return []
+    return [
+        (
+            episode.index,
+            episode.transition,
+            episode.robots,
+            result.contacts,
+            result.wheel_limit_breaches,
+            stuck,
+            perturbed_at,
+        )
+    ]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("chunk", range(CHUNKS))
+def test_full_loop_campaign_realistic_camera_with_pickups(epuck, campaign, chunk):
+    episodes = CAMPAIGN_EPISODES if campaign else DEFAULT_EPISODES
+    failures = []
+    for index in range(chunk, episodes, CHUNKS):
+        episode = draw_episode(index, campaign=campaign)
+        result, perturbed_at = run_episode(epuck, episode)
+        failures += failures_of(result, episode, perturbed_at)
+        # the pick-up happened mid-show (the listener saw it)
+        assert [r.kind for r in result.recoveries] == ["perturb"], result.recoveries
+    assert not failures, failures

@@ -1,0 +1,153 @@
+"""The planner node's safety rules on a real (loopback) zenoh session (docs/architecture.md
+section 13): obstacle disks from the tracker are avoided, an old obstacles message is dropped, a
+robot on a stale or unverified pose is stopped on the next tick and moves again once its track
+is confirmed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import patterns as P
+from planner.show import Show, Step
+from swarmstage.bus import keys, loopback_endpoint, open_session
+from swarmstage.config import load_bus
+from swarmstage.messages import ObstaclesMsg, PosesMsg
+from swarmstage.node import Node
+from swarmstage.nodes.planner_node import PlannerNode
+
+IDS = np.arange(1, 5)
+START = np.array([[-0.6, 0.0, 0.0], [0.5, 0.5, np.pi], [0.5, -0.5, 0.0], [-0.5, 0.5, 0.0]])
+
+
+def _show():
+    d = P.disk((0.3, 0.0), 0.15, (255, 0, 0))
+    return Show("unit", 4, (Step("a", 1.0, (d,)),))
+
+
+def _poses(poses, stamp, *, age=None, locked=None, frame=1):
+    n = len(IDS)
+    return PosesMsg(
+        frame,
+        stamp,
+        IDS,
+        poses,
+        np.zeros(n) if age is None else np.asarray(age, float),
+        np.ones(n, bool),
+        np.ones(n, bool) if locked is None else np.asarray(locked, bool),
+    )
+
+
+def _disk(xy, stamp, radius=0.045):
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    k = xy.shape[0]
+    return ObstaclesMsg(stamp, np.arange(k), xy, np.zeros((k, 2)), np.full(k, radius))
+
+
+@pytest.fixture
+def node():
+    with open_session(load_bus(), "listen", loopback_endpoint()) as session:
+        n = Node("planner", session, keys("unit"))
+        yield n
+        n.close()
+
+
+def _drive(p, poses, ticks, *, obstacle=None, dt=0.1):
+    """Closed loop on unicycle kinematics; returns the (ticks, n, 3) poses."""
+    out = []
+    poses = poses.copy()
+    for k in range(ticks):
+        t = 0.1 + k * dt
+        if obstacle is not None:
+            p.on_obstacles(_disk(obstacle, t))
+        p.on_poses(_poses(poses, t, frame=k + 1))
+        cmds = p.step(k, t)
+        poses[:, 0] += cmds.v * np.cos(poses[:, 2]) * dt
+        poses[:, 1] += cmds.v * np.sin(poses[:, 2]) * dt
+        poses[:, 2] += cmds.w * dt
+        out.append(poses.copy())
+    return np.array(out)
+
+
+def test_an_anonymous_disk_on_the_way_is_avoided(node, epuck):
+    free = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False, seed=1)
+    path = _drive(free, START, 40)
+    # without the disk robot 1 drives through where the disk will be (it would hit it)
+    spot = np.array([-0.3, 0.0])
+    assert np.linalg.norm(path[:, 0, :2] - spot, axis=1).min() < epuck.radius
+    node2 = Node("planner2", node.session, keys("unit2"))
+    try:
+        p = PlannerNode(node2, epuck, IDS, show=_show(), lockstep=False, seed=1)
+        path = _drive(p, START, 40, obstacle=spot)
+    finally:
+        node2.close()
+    gap = np.linalg.norm(path[:, 0, :2] - spot, axis=1).min()
+    assert gap >= 2 * epuck.radius - 1e-3, gap  # never touched the disk
+    assert p.obstacle_ticks == 40 and p.obstacles_dropped == 0
+    # and robot 1 went on past it towards its goal
+    assert path[-1, 0, 0] > -0.2
+
+
+def test_an_obstacles_message_older_than_half_a_second_is_dropped(node, epuck):
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False)
+    p.on_obstacles(_disk([-0.3, 0.0], 1.0))
+    p.on_poses(_poses(START, 1.0))
+    fresh = p.fresh(1.0)
+    assert p.moving_obstacles(1.4, fresh) is not None
+    assert p.moving_obstacles(1.6, fresh) is None and p.obstacles_dropped == 1
+    # a disk on a robot detected in that frame is that robot itself: left out
+    p.on_obstacles(_disk([START[1, :2] + 0.01, [-0.3, 0.0]], 1.1))
+    positions, _, radii = p.moving_obstacles(1.1, p.fresh(1.1))
+    np.testing.assert_allclose(positions, [[-0.3, 0.0]])
+    assert radii.tolist() == [0.045]
+
+
+def test_a_stale_robot_stops_on_the_next_tick_and_resumes_when_confirmed(node, epuck):
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False)
+    p.on_poses(_poses(START, 0.1))
+    cmds = p.step(0, 0.1)
+    assert p.runner.state == "moving" and np.all(np.abs(cmds.v) + np.abs(cmds.w) > 0)
+    goal = cmds.goal_index.copy()
+    # robot 2 not detected for 0.3 s (coasting, still valid and locked): stopped at once
+    p.on_poses(_poses(START, 0.2, age=[0.0, 0.3, 0.0, 0.0], frame=2))
+    cmds = p.step(1, 0.2)
+    assert cmds.v[1] == 0.0 and cmds.w[1] == 0.0 and np.all(cmds.holonomic[1] == 0.0)
+    assert cmds.goal_index[1] == goal[1]  # keeps its goal: no regeneration for the others
+    assert np.all(np.abs(cmds.v[[0, 2, 3]]) > 0)
+    assert p.planner.active.all() and p.held == 1
+    # a short coast (age 0.2 s <= 0.25 s) is still fresh
+    p.on_poses(_poses(START, 0.3, age=[0.0, 0.2, 0.0, 0.0], frame=3))
+    assert p.step(2, 0.3).v[1] != 0.0
+    # ID in doubt (row not locked): stopped too, at its last verified pose
+    p.on_poses(_poses(START + 0.05, 0.4, locked=[True, False, True, True], frame=4))
+    cmds = p.step(3, 0.4)
+    assert cmds.v[1] == 0.0 and cmds.w[1] == 0.0
+    np.testing.assert_array_equal(p.poses[1], START[1])
+    # confirmed again (detected in this frame, locked): moves on the next tick
+    p.on_poses(_poses(START, 0.5, frame=5))
+    cmds = p.step(4, 0.5)
+    assert cmds.v[1] != 0.0 and cmds.goal_index[1] == goal[1]
+    # poses that stop coming age at the tick: 0.3 s later every robot is stale
+    cmds = p.step(5, 0.8)
+    assert np.all(cmds.v == 0.0) and np.all(cmds.w == 0.0)
+
+
+def test_a_stale_robot_is_avoided_as_an_obstacle_that_does_not_react(epuck):
+    """Planner core: a robot that is not fresh stands still and the other one drives around it,
+    taking the whole avoidance."""
+    from planner.planner import Planner
+
+    poses = np.array([[-0.4, 0.0, 0.0], [0.0, 0.0, np.pi / 2]])  # robot 1 on robot 0's way
+    planner = Planner(epuck, seed=0)
+    planner.set_patterns((P.disk((0.4, 0.0), 0.12, (1, 2, 3)),))
+    fresh = np.array([True, False])
+    gap = np.inf
+    for k in range(60):
+        cmds = planner.step(poses, 0.1 * k, fresh=fresh)
+        assert cmds.v[1] == 0.0 and cmds.w[1] == 0.0 and cmds.goal_index[1] >= 0
+        poses[0, 0] += cmds.v[0] * np.cos(poses[0, 2]) * 0.1
+        poses[0, 1] += cmds.v[0] * np.sin(poses[0, 2]) * 0.1
+        poses[0, 2] += cmds.w[0] * 0.1
+        gap = min(gap, float(np.linalg.norm(poses[0, :2] - poses[1, :2])))
+    assert gap >= 2 * epuck.radius, gap
+    assert poses[0, 0] > 0.1  # it went past
