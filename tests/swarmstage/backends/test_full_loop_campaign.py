@@ -170,3 +170,17 @@ def test_full_loop_campaign_realistic_camera_with_pickups(epuck, campaign, chunk
         # the pick-up happened mid-show (the listener saw it)
         assert [r.kind for r in result.recoveries] == ["perturb"], result.recoveries
     assert not failures, failures
+
+
+@pytest.mark.slow
+def test_paper_show_full_loop_realistic_camera_ten_robots(epuck):
+    """The paper's show through the realistic camera: zero contacts, every step converged."""
+    from swarmstage.backends.sim import run_full
+    from swarmstage.shows import load_show
+
+    show = load_show("paper", robots=10)
+    result = run_full(epuck, show, 10, SimOptions(seed=1), endpoint=loopback_endpoint())
+    assert result.contacts == 0 and result.wheel_limit_breaches == 0
+    assert result.completed, [(t.name, t.time, t.stuck) for t in result.transitions]
+    assert len(result.transitions) == len(show.show.steps)
+    assert all(t.time is not None and not t.stuck for t in result.transitions)

@@ -57,7 +57,10 @@ def _check_against_ideal(result, ideal):
 
 @pytest.mark.slow
 def test_full_loop_paper_show(epuck, paper10, ideal10):
-    result = run_full(epuck, paper10, 10, SimOptions(seed=1), endpoint=loopback_endpoint())
+    # within 1.2 x the ideal loop's times: a figure of the ideal camera (the realistic one:
+    # tests/swarmstage/backends/test_full_loop_campaign.py)
+    options = SimOptions(seed=1, camera="ideal")
+    result = run_full(epuck, paper10, 10, options, endpoint=loopback_endpoint())
     _check_against_ideal(result, ideal10)
     # faster than real time, and every tick's commands went through the radio
     assert result.sim_time > result.wall_time
@@ -72,7 +75,7 @@ def test_full_loop_node_processes(epuck, paper10, ideal10, tmp_path):
         epuck,
         paper10,
         10,
-        SimOptions(seed=1),
+        SimOptions(seed=1, camera="ideal"),
         processes=True,
         log_dir=tmp_path,
         endpoint=loopback_endpoint(),
@@ -198,7 +201,8 @@ def test_outside_client_reads_poses_of_a_running_simulation(epuck, tmp_path):
     result_box = {}
 
     def sim() -> None:
-        result_box["result"] = run_sim(stack, SimOptions(seed=4, duration=6.0))
+        # the tracker within 2 mm of the truth: perfect blobs, exact calibration
+        result_box["result"] = run_sim(stack, SimOptions(seed=4, duration=6.0, camera="ideal"))
 
     env = dict(os.environ, PYTHONPATH="")
     # the sim listens on stack.endpoint; start it first, then the client connects to it
