@@ -157,6 +157,7 @@ def run_sim(
             "loop_ms_median": float(np.median(sim.loop_ms)) if sim.loop_ms else None,
         },
         "latency_ms": _latencies(sim, run),
+        "safety": _safety(run),
         "firmware_frames": sim.bank.parser.frames,
         "firmware_rejected": sim.bank.parser.rejected,
     }
@@ -246,6 +247,21 @@ def _latencies(sim: Any, run: Run) -> dict[str, Any] | None:
         "p99": float(np.percentile(ms, 99)),
         "max": float(np.max(ms)),
         "ticks": len(ms),
+    }
+
+
+def _safety(run: Run) -> dict[str, int] | None:
+    """The planner's stale-pose and obstacle counters (in-process runs; docs/architecture.md
+    section 13): robot-ticks held on a stale pose, ticks that avoided obstacle disks, obstacle
+    messages too old to use, poses that came before their frame's obstacles."""
+    planner = run.core("planner")
+    if planner is None:
+        return None
+    return {
+        "held_robot_ticks": int(planner.held),
+        "obstacle_ticks": int(planner.obstacle_ticks),
+        "obstacles_dropped": int(planner.obstacles_dropped),
+        "obstacles_behind": int(planner.obstacles_behind),
     }
 
 

@@ -167,6 +167,9 @@ def test_full_loop_campaign_realistic_camera_with_pickups(epuck, campaign, chunk
         episode = draw_episode(index, campaign=campaign)
         result, perturbed_at = run_episode(epuck, episode)
         failures += failures_of(result, episode, perturbed_at)
+        # the put-down robots were avoided as obstacles until identified, and held while stale
+        safety = result.extra["safety"]
+        assert safety["obstacle_ticks"] > 0 and safety["obstacles_behind"] == 0, safety
         # the pick-up happened mid-show (the listener saw it)
         assert [r.kind for r in result.recoveries] == ["perturb"], result.recoveries
     assert not failures, failures
@@ -184,3 +187,5 @@ def test_paper_show_full_loop_realistic_camera_ten_robots(epuck):
     assert result.completed, [(t.name, t.time, t.stuck) for t in result.transitions]
     assert len(result.transitions) == len(show.show.steps)
     assert all(t.time is not None and not t.stuck for t in result.transitions)
+    # every tick had its frame's obstacles (no frame of lag between poses and obstacles)
+    assert result.extra["safety"]["obstacles_behind"] == 0, result.extra["safety"]
