@@ -43,15 +43,18 @@ class Episode:
     perturb_fraction: float
 
 
-def _fits(patterns, n: int) -> bool:
+def _fits(patterns, n: int, seed: int) -> bool:
+    """n robots fit, and two more (goals are regenerated for the robots seen), with the
+    planner's seed (the run's)."""
     try:
-        generate_goals(patterns, n, seed=0, min_spacing=MIN_SPACING)
+        for k in (n, n + 2):
+            generate_goals(patterns, k, seed=seed, min_spacing=MIN_SPACING)
     except CapacityError:
         return False
     return True
 
 
-def congested_show(kind: str, n: int, rng: np.random.Generator) -> LoadedShow:
+def congested_show(kind: str, n: int, rng: np.random.Generator, seed: int = 0) -> LoadedShow:
     """A two-step show for n robots whose second step makes them cross or crowd: a bar to a
     bar crossing it at 60-120 degrees, a ring to a disk as small as fits, a disk to a ring
     around it."""
@@ -68,19 +71,19 @@ def congested_show(kind: str, n: int, rng: np.random.Generator) -> LoadedShow:
                 P.rectangle((0.0, 0.0), (1.5 * half, width), c, angle=t)
                 for c, t in ((a, angle), (b, cross))
             ]
-            if all(_fits((p,), n + 2) for p in bars):
+            if all(_fits((p,), n, seed) for p in bars):
                 break
             width *= 1.25
         first, second = (bars[0],), (bars[1],)
     elif kind == "ring-to-small-disk":
         radius = 0.1 * half
-        while not _fits((P.disk((0.0, 0.0), radius, b),), n + 2):
+        while not _fits((P.disk((0.0, 0.0), radius, b),), n, seed):
             radius *= 1.1
         first = (P.ring((0.0, 0.0), 0.6 * half, 0.75 * half, a),)
         second = (P.disk((0.0, 0.0), radius, b),)
     elif kind == "disk-to-ring":
         radius = 0.1 * half
-        while not _fits((P.disk((0.0, 0.0), radius, a),), n + 2):
+        while not _fits((P.disk((0.0, 0.0), radius, a),), n, seed):
             radius *= 1.1
         first = (P.disk((0.0, 0.0), radius, a),)
         second = (P.ring((0.0, 0.0), 0.6 * half, 0.75 * half, b),)
@@ -100,7 +103,7 @@ def draw_episode(index: int, *, campaign: bool) -> Episode:
         index=index,
         robots=n,
         transition=kind,
-        show=congested_show(kind, n, rng),
+        show=congested_show(kind, n, rng, seed=index),
         perturb_after=float(rng.uniform(0.5, 2.5)),
         perturb_fraction=float(rng.uniform(0.1, 0.3)),
     )
