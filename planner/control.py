@@ -69,3 +69,162 @@ def perturb_preferred(
     speed = np.hypot(pref[:, 0], pref[:, 1])
     size = magnitude * draws[:, 1] * np.minimum(1.0, speed / vp)
     return pref + size[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+
+
+# ----------------------------------------------------------------------------- at rest
+# A robot on its goal sees v_pref = (Vp / Ka) d in the direction of the pose noise: at d = 1 mm
+# that is 1.2 mm/s pointing anywhere, and the unicycle law w = theta / T_o turns it at up to
+# w_lim (4.9 rad/s) towards it. Two remedies, both inside NH-ORCA's guarantee
+# (docs/control.md, "At rest"):
+#  1. GoalHold: within HOLD_ENTER_DISTANCE of its goal a robot's preferred velocity is 0 until
+#     it is HOLD_EXIT_DISTANCE away (hysteresis). NH-ORCA still runs: v_cf = argmin ||v|| over
+#     the robot's half-planes, exactly 0 while 0 is collision-free and the least motion that
+#     makes way when a neighbour's constraint excludes 0, so a held robot still yields.
+#  2. settle_controls: near the goal, a small v_cf is tracked forwards or backwards, whichever
+#     end faces it, with a turn rate scaled down so that the tracking error is exactly the bound
+#     eps_i NH-ORCA granted (instead of turning at full rate for a velocity of a few mm/s).
+HOLD_ENTER_DISTANCE = 0.004  # m: ~ the tracker's position noise (3 mm RMS on real frames) and
+# well inside the arrival radius CONVERGED_DISTANCE (0.01 m), so a held robot has arrived
+HOLD_EXIT_DISTANCE = 0.008  # m: released only when pushed or drifted this far (2x the enter
+# radius: pose noise alone does not toggle it), still inside the arrival radius
+HOLD_RELEASE_TICKS = 3  # control ticks (0.3 s at 10 Hz) beyond HOLD_EXIT_DISTANCE in a row
+# before the release: a single noisy pose is not a push (the release only decides when the
+# robot heads home again; yielding never waits for it, NH-ORCA moves a held robot at once)
+SETTLE_DISTANCE = 0.02  # m: robots this close to their goal (the show runner's hysteresis
+# radius UNCONVERGED_DISTANCE) track with the settling law (settle_controls)
+SETTLE_DIRECTION_HYSTERESIS = np.pi / 6  # rad: a settling robot reverses its driving direction
+# only when the other end faces v_cf this much better (|theta| then stays <= 105 deg)
+
+
+class GoalHold:
+    """Which robots hold still on their goals: a per-robot latch with hysteresis.
+
+    A robot enters the hold at a distance < ``enter`` m to its goal and leaves it after
+    ``release_ticks`` ticks in a row at a distance > ``exit`` m, or at once when its goal
+    changes (re-assignment, a new step) or when it has no goal (distance NaN, goal index -1).
+    The planner then gives held robots v_pref = 0.
+    """
+
+    def __init__(
+        self,
+        *,
+        enter: float = HOLD_ENTER_DISTANCE,
+        exit: float = HOLD_EXIT_DISTANCE,
+        release_ticks: int = HOLD_RELEASE_TICKS,
+    ) -> None:
+        if not 0.0 < enter <= exit:
+            raise ValueError(f"need 0 < enter <= exit (got enter={enter} m, exit={exit} m)")
+        if release_ticks < 1:
+            raise ValueError(f"need release_ticks >= 1 (got {release_ticks})")
+        self.enter = float(enter)
+        self.exit = float(exit)
+        self.release_ticks = int(release_ticks)
+        self.reset()
+
+    def reset(self) -> None:
+        """Release every robot (a new step: goals are regenerated)."""
+        self.holding = np.zeros(0, bool)
+        self._goal = np.zeros(0, np.int64)
+        self._far = np.zeros(0, np.int64)  # consecutive ticks beyond ``exit`` while held
+
+    def update(self, distance: np.ndarray, goal_index: np.ndarray) -> np.ndarray:
+        """distance (n,) m to the assigned goal (NaN without), goal_index (n,) int (-1: none).
+        Returns holding (n,) bool for this tick (a copy)."""
+        d = np.asarray(distance, np.float64).reshape(-1)
+        g = np.asarray(goal_index, np.int64).reshape(-1)
+        if d.shape != g.shape:
+            raise ValueError(f"distance {d.shape} and goal_index {g.shape} must match")
+        if self.holding.shape != d.shape:
+            self.holding = np.zeros(d.shape, bool)
+            self._goal = np.full(d.shape, -1, np.int64)
+            self._far = np.zeros(d.shape, np.int64)
+        same = (g >= 0) & (g == self._goal) & np.isfinite(d)
+        far = d > self.exit  # NaN compares False, and `same` excludes it
+        self._far = np.where(self.holding & same & far, self._far + 1, 0)
+        stay = self.holding & same & (self._far < self.release_ticks)
+        start = np.isfinite(d) & (g >= 0) & (d < self.enter)
+        self.holding = stay | start
+        self._far[~self.holding] = 0
+        self._goal = g.copy()
+        return self.holding.copy()
+
+
+def settle_controls(
+    holonomic: np.ndarray,
+    heading: np.ndarray,
+    eps: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    settle: np.ndarray,
+    *,
+    orientation_time: float,
+    angular_limit: float,
+    speed_limit: float,
+    wheel_base: float,
+    backward: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The settling controls for the robots in ``settle``; the others keep (v, w).
+
+    NH-ORCA's controls (planner.tracking) turn at w0 = sign(theta) min(|theta| / T_o, w_lim)
+    whatever the speed |v_H| of the velocity to track, forward only: a v_cf of 2 mm/s behind
+    the robot turns it on the spot at 4.9 rad/s. Near its goal a robot's heading does not
+    matter, so the settling law changes two things, each inside the bound eps_i that NH-ORCA's
+    collision-freedom assumes:
+
+    - direction: a v_cf behind the robot is tracked driving backwards (v < 0), measuring theta
+      from the tail. The unicycle driving backwards with heading phi moves exactly like one
+      driving forwards with heading phi + pi, so the tracking model and its error carry over.
+      The direction changes only when the other one is SETTLE_DIRECTION_HYSTERESIS closer to
+      v_cf (pose noise around the sideways direction does not flip it every tick).
+    - turn rate: the nominal error is e0 = |v_H| T |sin(theta / 2)|, T = |theta| / |w0|;
+      turning at k w0 (0 < k <= 1, the same arc speed v*) aligns at T / k with the error
+      e0 / k, and k = e0 / eps_i spends exactly eps_i: w = theta |sin(theta / 2)| |v_H| / eps_i,
+      proportional to the speed to track and quadratic in small heading errors.
+
+    Every settled command's error is checked with planner.tracking.tracking_error (the speed
+    clamp included); where it would exceed eps_i, or eps_i = 0, the nominal controls stay.
+
+    holonomic (n, 2) m/s v_cf; heading (n,) rad; eps (n,) m; v (n,) m/s, w (n,) rad/s the
+    nominal controls; settle (n,) bool; backward (n,) bool the direction each robot drove last
+    tick (None: forward). orientation_time T_o s, angular_limit w_lim rad/s, speed_limit
+    v_lim m/s, wheel_base lw m. Returns new arrays (v (n,), w (n,), backward (n,) bool).
+    """
+    from planner.tracking import tracking_error, wrap_angle
+
+    vh = np.asarray(holonomic, np.float64).reshape(-1, 2)
+    n = vh.shape[0]
+    v_out = np.array(v, np.float64, copy=True).reshape(n)
+    w_out = np.array(w, np.float64, copy=True).reshape(n)
+    back_out = np.zeros(n, bool)
+    sel = np.flatnonzero(np.asarray(settle, bool).reshape(n))
+    if sel.size == 0:
+        return v_out, w_out, back_out
+    prev = np.zeros(n, bool) if backward is None else np.asarray(backward, bool).reshape(n)
+    speed = np.hypot(vh[sel, 0], vh[sel, 1])
+    moving = speed > 1e-12
+    ahead = wrap_angle(np.arctan2(vh[sel, 1], vh[sel, 0]) - np.asarray(heading, np.float64)[sel])
+    ahead = np.where(moving, ahead, 0.0)
+    behind = wrap_angle(ahead - np.pi)
+    was = prev[sel]
+    margin = SETTLE_DIRECTION_HYSTERESIS
+    back = np.where(
+        was, np.abs(behind) <= np.abs(ahead) + margin, np.abs(behind) + margin < np.abs(ahead)
+    )
+    back &= moving
+    theta = np.where(back, behind, ahead)
+    w0 = np.sign(theta) * np.minimum(np.abs(theta) / orientation_time, angular_limit)
+    align = np.maximum(orientation_time, np.abs(theta) / angular_limit)  # T, s
+    e0 = speed * align * np.abs(np.sin(0.5 * theta))  # m, the nominal tracking error
+    bound = np.asarray(eps, np.float64).reshape(n)[sel]
+    k = np.minimum(np.where(bound > 0.0, e0 / np.where(bound > 0.0, bound, 1.0), 1.0), 1.0)
+    w_new = k * w0
+    h = 0.5 * np.abs(theta)
+    ratio = np.where(h < 1e-6, 1.0, h / np.tan(np.where(h < 1e-6, 1.0, h)))
+    v_cap = np.maximum(speed_limit - np.abs(w_new) * 0.5 * wheel_base, 0.0)
+    v_new = np.minimum(speed * np.maximum(ratio, 0.0), v_cap)
+    err = tracking_error(speed, theta, v_new, w_new, orientation_time)
+    ok = (bound > 0.0) & (err <= bound * (1.0 + 1e-9))
+    v_out[sel[ok]] = np.where(back[ok], -v_new[ok], v_new[ok])
+    w_out[sel[ok]] = w_new[ok]
+    back_out[sel[ok]] = back[ok]
+    return v_out, w_out, back_out

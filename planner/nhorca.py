@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import orca_kernel as K
+from planner.control import settle_controls
 from planner.obstacles import MovingObstacles, ObstacleSet, as_moving, as_obstacle_set
 from planner.orca import Neighbours, obstacle_args
 from planner.tracking import RobotLike, angular_limit, polygon_table
@@ -33,6 +34,7 @@ class NHOrcaResult:
     ``velocities`` next tick). v (n,) m/s, w (n,) rad/s: the unicycle controls.
     eps (n,) m: the tracking-error bound used for each robot.
     fallback (n,) bool: the 2-D LP was infeasible and the 3-D LP (least violation) was used.
+    backward (n,) bool: settling robots that drive backwards (v < 0; see ``settle``).
     """
 
     holonomic: np.ndarray
@@ -40,6 +42,7 @@ class NHOrcaResult:
     w: np.ndarray
     eps: np.ndarray
     fallback: np.ndarray
+    backward: np.ndarray | None = None
 
 
 def tracking_bounds(
@@ -91,6 +94,8 @@ def nh_orca(
     obstacles: ObstacleSet | Sequence[np.ndarray] = (),
     time_horizon_obstacle: float = 2.0,
     moving: MovingObstacles | tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    settle: np.ndarray | None = None,
+    backward: np.ndarray | None = None,
 ) -> NHOrcaResult:
     """One NH-ORCA step.
 
@@ -106,6 +111,10 @@ def nh_orca(
     obstacles: static polygons (ObstacleSet or (k, 2) CCW vertex arrays), RVO2's obstacle
     half-planes with the enlarged radius over time_horizon_obstacle s, kept hard.
     moving: discs that do not react (planner.orca.orca_velocities), enlarged radius too.
+    settle: (n,) bool optional: robots near their goals, whose small v_cf are tracked by the
+    settling law (planner.control.settle_controls: forwards or backwards, the turn slowed down
+    until the tracking error is eps_i, no more), not by turning at full rate; backward (n,)
+    bool: the result's ``backward`` of the last tick (direction hysteresis).
     """
     if margin not in ("eps_max", "eps"):
         raise ValueError(f"margin must be 'eps_max' or 'eps', got {margin!r}")
@@ -164,7 +173,23 @@ def nh_orca(
         eps,
         fallback,
     )
-    return NHOrcaResult(holonomic=result, v=v, w=w, eps=eps, fallback=fallback)
+    back = np.zeros(n, bool)
+    if settle is not None:
+        near = np.asarray(settle, bool).reshape(n) & ~st
+        v, w, back = settle_controls(
+            result,
+            heading,
+            eps,
+            v,
+            w,
+            near,
+            orientation_time=float(robot.orientation_time),
+            angular_limit=float(angular_limit(robot)),
+            speed_limit=float(robot.linear_speed_limit),
+            wheel_base=float(robot.wheel_base),
+            backward=backward,
+        )
+    return NHOrcaResult(holonomic=result, v=v, w=w, eps=eps, fallback=fallback, backward=back)
 
 
 def bench_scene(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -14,7 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.assign import WarmAssignment
-from planner.control import V_PREF_PERTURBATION, check_gain, perturb_preferred, preferred_velocity
+from planner.control import (
+    SETTLE_DISTANCE,
+    V_PREF_PERTURBATION,
+    GoalHold,
+    check_gain,
+    perturb_preferred,
+    preferred_velocity,
+)
 from planner.goals import Goals, generate_goals
 from planner.nhorca import nh_orca, warm_up
 from planner.obstacles import MovingObstacles, ObstacleSet, as_obstacle_set
@@ -90,6 +97,8 @@ class Planner:
         self.assigner = WarmAssignment()  # eq. 4 every tick, warm-started from the last one
         self.stopped = False
         self._goals_for: tuple[int, ...] | None = None  # active set the goals were made for
+        self.hold = GoalHold()  # robots at rest on their goals: v_pref = 0 (still yield)
+        self.backward: np.ndarray | None = None  # (n,) bool: settling robots driving backwards
 
     # ----------------------------------------------------------------------------- control
     def set_patterns(self, patterns: Sequence[Pattern]) -> None:
@@ -100,6 +109,7 @@ class Planner:
         self.goals = None
         self._goals_for = None
         self.stopped = False
+        self.hold.reset()
 
     def stop(self) -> None:
         """Operator stop: every robot gets v = w = 0 until set_patterns() is called again."""
@@ -134,6 +144,7 @@ class Planner:
         if self.velocities is None or self.velocities.shape[0] != n:
             self.velocities = np.zeros((n, 2))
             self.assignment = np.full(n, -1, dtype=np.int64)
+            self.backward = np.zeros(n, bool)
         self.velocities[~active] = 0.0
         self.active = active
 
@@ -162,6 +173,10 @@ class Planner:
                 vp=self.robot.preferred_speed,
                 ka=self.robot.slowdown_distance,
             )
+        distance = np.full(n, np.nan)
+        distance[has_goal] = np.linalg.norm(goal_pos[has_goal] - positions[has_goal], axis=1)
+        # at rest on its goal a robot prefers to stand still; NH-ORCA may still move it
+        holding = self.hold.update(distance, goal_index)
         # Robots with no pose at all (never seen) cannot be avoided where they are unknown;
         # the rest, controlled or not, go into NH-ORCA, the uncontrolled ones as static.
         known = np.all(np.isfinite(poses), axis=1)
@@ -170,10 +185,10 @@ class Planner:
         holonomic = np.zeros((n, 2))
         eps = np.zeros(n)
         # Commands.preferred keeps eq. 5; NH-ORCA gets it perturbed (symmetry breaking).
-        perturbed = preferred
+        perturbed = np.where(holding[:, None], 0.0, preferred)
         if self.v_pref_perturbation > 0.0:
             perturbed = perturb_preferred(
-                preferred,
+                perturbed,
                 self._rng,
                 vp=self.robot.preferred_speed,
                 magnitude=self.v_pref_perturbation,
@@ -188,7 +203,11 @@ class Planner:
                 static=~active[known],
                 obstacles=self.obstacles if obstacles is None else obstacles,
                 moving=moving,
+                settle=(distance < SETTLE_DISTANCE)[known],  # NaN (no goal) compares False
+                backward=self.backward[known],
             )
+            self.backward[:] = False
+            self.backward[known] = result.backward
             v[known] = result.v
             w[known] = result.w
             holonomic[known] = result.holonomic
@@ -197,8 +216,6 @@ class Planner:
         w[~active] = 0.0
         holonomic[~active] = 0.0
         self.velocities = holonomic.copy()
-        distance = np.full(n, np.nan)
-        distance[has_goal] = np.linalg.norm(goal_pos[has_goal] - positions[has_goal], axis=1)
         return Commands(
             stamp=float(stamp),
             ids=self.ids.copy(),

@@ -10,7 +10,10 @@ step and the commanded (v, w), it measures
   CONVERGED_DISTANCE of it; its time against the bound max_i(assigned distance_i) / vmax;
 - smoothness: path length / straight-line distance, sign changes of w per metre driven,
   re-assignments within a step;
-- recoveries: after a perturbation or failure, the time until every robot has converged again.
+- recoveries: after a perturbation or failure, the time until every robot has converged again;
+- rest: of the ticks of robots within AT_REST_DISTANCE of their goals, the fraction turning
+  faster than SPIN_TURN_RATE, and per robot the reversals of the turn rate over a step
+  (:class:`AtRest`; the monitor logs the same figures per tick).
 
 Sampled at the control rate (10 Hz) it can miss a touch shorter than a tick; the simulator's
 referee counts contacts at its 100 Hz sub-steps and is the ground truth of a simulated run (the
@@ -33,6 +36,71 @@ from planner.showrun import CONVERGED_DISTANCE
 NO_STEP = -1
 MOVING_DISTANCE = 0.05  # m: a robot that moved less than this has no meaningful path ratio
 W_SIGN_THRESHOLD = 0.1  # rad/s: smaller turn rates do not count as a turn (noise near goals)
+AT_REST_DISTANCE = CONVERGED_DISTANCE  # m: a robot this close to its goal has arrived: at rest
+SPIN_TURN_RATE = 0.5  # rad/s: an arrived robot turning faster than this spins (issue bar:
+# at most 1 % of at-rest ticks); a third of a turn in 2 s is plainly visible on a stage
+REVERSAL_TURN_RATE = 0.05  # rad/s: turn rates below this are no turn when counting reversals
+# (wheel-step quantisation and pose noise give a few hundredths of a rad/s)
+
+
+class AtRest:
+    """At-rest figures of one show step, fed once per control tick (pure, vectorised).
+
+    spin: of the robot-ticks within AT_REST_DISTANCE of their goal, those with |w| >
+    SPIN_TURN_RATE; reversals: per robot, the sign changes of w over the step, turn rates
+    below REVERSAL_TURN_RATE ignored (a turn, a pause, the same turn is no reversal).
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = int(n)
+        self.start()
+
+    def start(self) -> None:
+        """A new step: every count back to zero."""
+        self.at_rest_ticks = 0
+        self.spinning_ticks = 0
+        self.reversals = np.zeros(self.n, np.int64)
+        self.had_goal = np.zeros(self.n, bool)
+        self.tick_at_rest = 0  # robots at rest in the latest tick
+        self.tick_spinning = 0  # of them, turning faster than SPIN_TURN_RATE
+        self._last_turn = np.zeros(self.n)
+
+    def tick(self, distance: np.ndarray, w: np.ndarray) -> None:
+        """distance (n,) m of each robot to its goal (NaN: no goal or not seen), w (n,) rad/s
+        the tick's turn-rate commands."""
+        d = np.asarray(distance, np.float64).reshape(self.n)
+        w = np.asarray(w, np.float64).reshape(self.n)
+        rest = d < AT_REST_DISTANCE  # NaN compares False
+        spin = rest & (np.abs(w) > SPIN_TURN_RATE)
+        self.tick_at_rest = int(np.count_nonzero(rest))
+        self.tick_spinning = int(np.count_nonzero(spin))
+        self.at_rest_ticks += self.tick_at_rest
+        self.spinning_ticks += self.tick_spinning
+        has = np.isfinite(d)
+        self.had_goal |= has
+        turn = has & (np.abs(w) > REVERSAL_TURN_RATE)
+        self.reversals += turn & (np.sign(w) * np.sign(self._last_turn) < 0)
+        self._last_turn = np.where(turn, w, self._last_turn)
+
+    @property
+    def spin_fraction(self) -> float:
+        """Spinning robot-ticks / at-rest robot-ticks of the step so far (0 when none)."""
+        return self.spinning_ticks / self.at_rest_ticks if self.at_rest_ticks else 0.0
+
+    @property
+    def tick_spin_fraction(self) -> float:
+        """The latest tick's share of at-rest robots that spin (0 when none is at rest)."""
+        return self.tick_spinning / self.tick_at_rest if self.tick_at_rest else 0.0
+
+    def step_reversals(self) -> np.ndarray:
+        """(k,) reversals of the robots that had a goal in the step."""
+        return self.reversals[self.had_goal].copy()
+
+    @property
+    def reversals_median(self) -> float:
+        """Median reversals per robot of the step so far (0 when no robot had a goal)."""
+        r = self.step_reversals()
+        return float(np.median(r)) if r.size else 0.0
 
 
 @dataclass
@@ -52,6 +120,16 @@ class Transition:
     w_sign_changes_per_m: float = 0.0  # sign changes of the turn rate per metre driven
     reassignments: int = 0
     stuck: bool = False  # the show runner timed the step out before it converged
+    # at rest, over the whole step (arrival and hold; AtRest):
+    at_rest_ticks: int = 0  # robot-ticks within AT_REST_DISTANCE of the goal
+    spinning_ticks: int = 0  # of them, |w| > SPIN_TURN_RATE
+    reversals_median: float = 0.0  # median per robot of the turn rate's sign reversals
+    reversals_max: int = 0
+
+    @property
+    def spin_fraction(self) -> float:
+        """Spinning / at-rest robot-ticks (0 when no robot was at rest)."""
+        return self.spinning_ticks / self.at_rest_ticks if self.at_rest_ticks else 0.0
 
     @property
     def ratio(self) -> float | None:
@@ -100,6 +178,8 @@ class Meter:
         self._pos0 = np.full((n, 2), np.nan)
         self._prev_goal = np.full((n, 2), np.nan)
         self._bound_set = False
+        self.rest = AtRest(n)  # the current step's at-rest figures
+        self.reversals: list[np.ndarray] = []  # per closed step: reversals per robot
 
     @property
     def bound(self) -> float:
@@ -155,6 +235,7 @@ class Meter:
             self._w_changes = 0
             self._bound_set = False
             self._prev_goal = np.full_like(goal, np.nan)
+            self.rest.start()
         tr = self._current
         self._window_sep = min(self._window_sep, self._separation)
         # a robot whose goal moved within the step was re-assigned (goals of a step are fixed)
@@ -163,9 +244,11 @@ class Meter:
             moved = np.any(goal[both] != self._prev_goal[both], axis=1)
             tr.reassignments += int(np.count_nonzero(moved))
         self._prev_goal = goal.copy()
+        every = np.linalg.norm(goal - pos, axis=1)  # NaN: no goal or not seen
+        self.rest.tick(every, w)
         if not has.any():
             return
-        dist = np.linalg.norm(goal[has] - pos[has], axis=1)  # NaN for an unseen robot
+        dist = every[has]
         if not self._bound_set:
             tr.bound = float(np.nanmax(dist, initial=0.0) / self.robot.max_speed)
             self._bound_set = True
@@ -202,8 +285,29 @@ class Meter:
         if self._current is not None:
             if self._open:
                 self._finish(self._current)
-            self.transitions.append(self._current)
+            tr, rest = self._current, self.rest
+            tr.at_rest_ticks = rest.at_rest_ticks
+            tr.spinning_ticks = rest.spinning_ticks
+            reversals = rest.step_reversals()
+            tr.reversals_median = float(np.median(reversals)) if reversals.size else 0.0
+            tr.reversals_max = int(reversals.max(initial=0))
+            self.reversals.append(reversals)
+            self.transitions.append(tr)
             self._current = None
+
+    def at_rest(self) -> dict[str, float | int]:
+        """The run's at-rest figures over the closed steps: spin_fraction (spinning / at-rest
+        robot-ticks), reversals_median (over every robot and step), and the counts."""
+        at_rest = sum(t.at_rest_ticks for t in self.transitions)
+        spinning = sum(t.spinning_ticks for t in self.transitions)
+        rev = np.concatenate(self.reversals) if self.reversals else np.zeros(0, np.int64)
+        return {
+            "spin_fraction": spinning / at_rest if at_rest else 0.0,
+            "reversals_median": float(np.median(rev)) if rev.size else 0.0,
+            "reversals_max": int(rev.max(initial=0)),
+            "at_rest_ticks": int(at_rest),
+            "spinning_ticks": int(spinning),
+        }
 
     # ----------------------------------------------------------------------------- figures
     def _geometry(self, t: float, pos: np.ndarray) -> None:
@@ -318,6 +422,7 @@ class RunResult:
     wall_time: float
     completed: bool  # the show ended with every step converged, none timed out
     extra: dict[str, Any] = field(default_factory=dict)
+    at_rest: dict[str, Any] = field(default_factory=dict)  # Meter.at_rest()
 
     def summary(self) -> dict[str, Any]:
         """The --summary JSON."""
@@ -325,6 +430,10 @@ class RunResult:
         for t in self.transitions:
             d = asdict(t)
             d["ratio"] = t.ratio
+            d["at_rest"] = {
+                "spin_fraction": t.spin_fraction,
+                "reversals_median": t.reversals_median,
+            }
             trans.append(d)
         return {
             "robots": int(self.ids.shape[0]),
@@ -337,6 +446,7 @@ class RunResult:
             "min_separation": self.min_separation,
             "transitions": trans,
             "recoveries": [asdict(r) for r in self.recoveries],
+            "at_rest": self.at_rest,
             **self.extra,
         }
 
@@ -378,5 +488,6 @@ def build_result(
         wall_time=wall_time,
         completed=finished and not stuck,
         extra=extra,
+        at_rest=meter.at_rest(),
         **safety,
     )

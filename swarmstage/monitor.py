@@ -9,6 +9,10 @@ Entity paths mirror the bus keys:
     arena/assignment           LineStrips2D: robot -> assigned goal
     arena/patterns             LineStrips2D: outlines of the current step's patterns
     arena/min_separation       Scalars: the minimum centre distance between robots, m
+    at_rest/spin_fraction      Scalars: per tick, the share of robots within 0.01 m of their
+                               goal that turn faster than 0.5 rad/s (swarmstage.measure.AtRest)
+    at_rest/reversals_median   Scalars: per tick, the median over robots of the turn rate's sign
+                               reversals so far in the step
     camera/frame               EncodedImage: the camera frame, downsampled, JPEG
     camera/detections          Points2D: detections in the downsampled frame's pixels
     timing/<name>_ms           Scalars: per-stage timings, ms
@@ -35,8 +39,10 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from swarmstage.ids import lookup
+from swarmstage.ids import lookup, rows_of
+from swarmstage.measure import AtRest
 from swarmstage.messages import (
+    NO_STEP,
     ClockMsg,
     CommandsMsg,
     FrameMsg,
@@ -292,6 +298,12 @@ class Monitor:
 
     # ------------------------------------------------------------------ camera
 
+    def log_at_rest(self, spin_fraction: float, reversals_median: float) -> None:
+        """The at-rest figures of the tick (swarmstage.measure.AtRest): the share of arrived
+        robots spinning, and the median reversals per robot so far in the step."""
+        self.rec.log("at_rest/spin_fraction", rr.Scalars(float(spin_fraction)))
+        self.rec.log("at_rest/reversals_median", rr.Scalars(float(reversals_median)))
+
     def log_frame(self, frame: FrameMsg, detections: np.ndarray | None = None) -> None:
         """The camera frame, downsampled by ``frame_scale`` and JPEG-compressed; detections
         (k, 2) in full-resolution pixels (u right, v down) as points on it."""
@@ -373,6 +385,11 @@ class MonitorNode:
         self._colours = np.zeros((0, 3), np.uint8)
         self._frames = 0
         self._alive: set[str] = set()
+        self._goals: GoalsMsg | None = None
+        self._poses: PosesMsg | None = None
+        self._rest_ids = np.zeros(0, np.int64)
+        self._rest = AtRest(0)
+        self._rest_step = NO_STEP
         k = node.keys
         node.subscribe(k.poses, PosesMsg, self.on_poses, latest_only=True)
         node.subscribe(k.goals, GoalsMsg, self.on_goals, latest_only=True)
@@ -388,18 +405,44 @@ class MonitorNode:
         order = np.argsort(msg.ids)
         self._colour_ids = msg.ids[order].astype(np.int64)
         self._colours = led_colours(msg.leds)[order]
+        self._log_at_rest(msg)
+
+    def _log_at_rest(self, msg: CommandsMsg) -> None:
+        """This tick's at-rest figures from the commands, the latest poses and the latest
+        goals (what a lab run sees too: tracked poses, not a simulator's truth)."""
+        goals, poses = self._goals, self._poses
+        if goals is None or poses is None or goals.step == NO_STEP:
+            return
+        ids = msg.ids.astype(np.int64)
+        if goals.step != self._rest_step or not np.array_equal(ids, self._rest_ids):
+            self._rest_ids = ids.copy()
+            self._rest = AtRest(ids.shape[0])
+            self._rest_step = goals.step
+        goal = np.full((ids.shape[0], 2), np.nan)
+        rows = rows_of(ids, goals.ids)
+        has = (goals.assignment >= 0) & (rows >= 0)
+        if goals.positions.shape[0]:
+            goal[rows[has]] = goals.positions[goals.assignment[has]]
+        pos = np.full((ids.shape[0], 2), np.nan)
+        rows = rows_of(ids, poses.ids)
+        seen = (rows >= 0) & poses.valid & poses.locked
+        pos[rows[seen]] = poses.poses[seen, :2]
+        self._rest.tick(np.linalg.norm(goal - pos, axis=1), msg.w)
+        self.monitor.log_at_rest(self._rest.tick_spin_fraction, self._rest.reversals_median)
 
     def on_poses(self, msg: PosesMsg) -> None:
         ids = msg.ids.astype(np.int64)
         radii = lookup(self._radius_ids, self._radius_values, ids, self.monitor.robot_radius)
         colours = lookup(self._colour_ids, self._colours, ids, DEFAULT_COLOUR)
         self.monitor.log_poses(msg, radii=radii, colours=colours)
+        self._poses = msg
         sep = min_separation(msg.poses[msg.valid, :2])
         if np.isfinite(sep):
             self.monitor.log_min_separation(sep)
 
     def on_goals(self, msg: GoalsMsg) -> None:
         self.monitor.log_goals(msg)
+        self._goals = msg
 
     def on_patterns(self, msg: PatternsMsg) -> None:
         self.monitor.log_patterns(msg)
