@@ -92,6 +92,9 @@ HOLD_RELEASE_TICKS = 3  # control ticks (0.3 s at 10 Hz) beyond HOLD_EXIT_DISTAN
 # robot heads home again; yielding never waits for it, NH-ORCA moves a held robot at once)
 SETTLE_DISTANCE = 0.02  # m: robots this close to their goal (the show runner's hysteresis
 # radius UNCONVERGED_DISTANCE) track with the settling law (settle_controls)
+SETTLE_TRACKING_ERROR = 0.002  # m: the tracking error the settling law spends near a goal, at
+# most eps_i: half the hold radius, so a robot cannot orbit its goal outside the hold (with the
+# whole eps_i = 1 cm a robot 4-7 mm off circled it at 5 mm/s instead of arriving)
 SETTLE_DIRECTION_HYSTERESIS = np.pi / 6  # rad: a settling robot reverses its driving direction
 # only when the other end faces v_cf this much better (|theta| then stays <= 105 deg)
 
@@ -162,6 +165,8 @@ def settle_controls(
     speed_limit: float,
     wheel_base: float,
     backward: np.ndarray | None = None,
+    budget: np.ndarray | float | None = None,
+    reverse: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The settling controls for the robots in ``settle``; the others keep (v, w).
 
@@ -171,23 +176,27 @@ def settle_controls(
     matter, so the settling law changes two things, each inside the bound eps_i that NH-ORCA's
     collision-freedom assumes:
 
-    - direction: a v_cf behind the robot is tracked driving backwards (v < 0), measuring theta
+    - direction (robots in ``reverse``, default all of ``settle``): a v_cf behind the robot is
+      tracked driving backwards (v < 0), measuring theta
       from the tail. The unicycle driving backwards with heading phi moves exactly like one
       driving forwards with heading phi + pi, so the tracking model and its error carry over.
       The direction changes only when the other one is SETTLE_DIRECTION_HYSTERESIS closer to
       v_cf (pose noise around the sideways direction does not flip it every tick).
     - turn rate: the nominal error is e0 = |v_H| T |sin(theta / 2)|, T = |theta| / |w0|;
       turning at k w0 (0 < k <= 1, the same arc speed v*) aligns at T / k with the error
-      e0 / k, and k = e0 / eps_i spends exactly eps_i: w = theta |sin(theta / 2)| |v_H| / eps_i,
-      proportional to the speed to track and quadratic in small heading errors.
+      e0 / k, and k = e0 / b spends exactly b = min(budget, eps_i) (default eps_i):
+      w = theta |sin(theta / 2)| |v_H| / b, proportional to the speed to track and quadratic
+      in small heading errors (a smooth deadband: heading noise of a few degrees at full
+      speed turns at a few hundredths of a rad/s instead of a tenth or two).
 
     Every settled command's error is checked with planner.tracking.tracking_error (the speed
     clamp included); where it would exceed eps_i, or eps_i = 0, the nominal controls stay.
 
     holonomic (n, 2) m/s v_cf; heading (n,) rad; eps (n,) m; v (n,) m/s, w (n,) rad/s the
     nominal controls; settle (n,) bool; backward (n,) bool the direction each robot drove last
-    tick (None: forward). orientation_time T_o s, angular_limit w_lim rad/s, speed_limit
-    v_lim m/s, wheel_base lw m. Returns new arrays (v (n,), w (n,), backward (n,) bool).
+    tick (None: forward); budget (n,) or scalar m, the error to spend (<= eps_i); reverse (n,)
+    bool, who may drive backwards. orientation_time T_o s, angular_limit w_lim rad/s,
+    speed_limit v_lim m/s, wheel_base lw m. Returns new arrays (v (n,), w (n,), backward (n,) bool).
     """
     from planner.tracking import tracking_error, wrap_angle
 
@@ -200,6 +209,7 @@ def settle_controls(
     if sel.size == 0:
         return v_out, w_out, back_out
     prev = np.zeros(n, bool) if backward is None else np.asarray(backward, bool).reshape(n)
+    may = np.ones(n, bool) if reverse is None else np.asarray(reverse, bool).reshape(n)
     speed = np.hypot(vh[sel, 0], vh[sel, 1])
     moving = speed > 1e-12
     ahead = wrap_angle(np.arctan2(vh[sel, 1], vh[sel, 0]) - np.asarray(heading, np.float64)[sel])
@@ -210,13 +220,16 @@ def settle_controls(
     back = np.where(
         was, np.abs(behind) <= np.abs(ahead) + margin, np.abs(behind) + margin < np.abs(ahead)
     )
-    back &= moving
+    back &= moving & may[sel]
     theta = np.where(back, behind, ahead)
     w0 = np.sign(theta) * np.minimum(np.abs(theta) / orientation_time, angular_limit)
     align = np.maximum(orientation_time, np.abs(theta) / angular_limit)  # T, s
     e0 = speed * align * np.abs(np.sin(0.5 * theta))  # m, the nominal tracking error
     bound = np.asarray(eps, np.float64).reshape(n)[sel]
-    k = np.minimum(np.where(bound > 0.0, e0 / np.where(bound > 0.0, bound, 1.0), 1.0), 1.0)
+    spend = bound
+    if budget is not None:
+        spend = np.minimum(np.broadcast_to(np.asarray(budget, np.float64), (n,))[sel], bound)
+    k = np.minimum(np.where(spend > 0.0, e0 / np.where(spend > 0.0, spend, 1.0), 1.0), 1.0)
     w_new = k * w0
     h = 0.5 * np.abs(theta)
     ratio = np.where(h < 1e-6, 1.0, h / np.tan(np.where(h < 1e-6, 1.0, h)))

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import orca_kernel as K
-from planner.control import settle_controls
+from planner.control import SETTLE_TRACKING_ERROR, settle_controls
 from planner.obstacles import MovingObstacles, ObstacleSet, as_moving, as_obstacle_set
 from planner.orca import Neighbours, obstacle_args
 from planner.tracking import RobotLike, angular_limit, polygon_table
@@ -96,6 +96,7 @@ def nh_orca(
     moving: MovingObstacles | tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     settle: np.ndarray | None = None,
     backward: np.ndarray | None = None,
+    smooth_turns: bool = False,
 ) -> NHOrcaResult:
     """One NH-ORCA step.
 
@@ -114,7 +115,10 @@ def nh_orca(
     settle: (n,) bool optional: robots near their goals, whose small v_cf are tracked by the
     settling law (planner.control.settle_controls: forwards or backwards, the turn slowed down
     until the tracking error is eps_i, no more), not by turning at full rate; backward (n,)
-    bool: the result's ``backward`` of the last tick (direction hysteresis).
+    bool: the result's ``backward`` of the last tick (direction hysteresis). Settling robots
+    spend at most SETTLE_TRACKING_ERROR. smooth_turns: every other robot too turns by the
+    settling law's rate (forwards only, spending its eps_i): small heading errors, the pose
+    noise's, turn it at a few hundredths of a rad/s instead of theta / T_o.
     """
     if margin not in ("eps_max", "eps"):
         raise ValueError(f"margin must be 'eps_max' or 'eps', got {margin!r}")
@@ -174,20 +178,23 @@ def nh_orca(
         fallback,
     )
     back = np.zeros(n, bool)
-    if settle is not None:
-        near = np.asarray(settle, bool).reshape(n) & ~st
+    if settle is not None or smooth_turns:
+        near = np.zeros(n, bool) if settle is None else np.asarray(settle, bool).reshape(n)
+        near &= ~st
         v, w, back = settle_controls(
             result,
             heading,
             eps,
             v,
             w,
-            near,
+            ~st if smooth_turns else near,
             orientation_time=float(robot.orientation_time),
             angular_limit=float(angular_limit(robot)),
             speed_limit=float(robot.linear_speed_limit),
             wheel_base=float(robot.wheel_base),
             backward=backward,
+            budget=np.where(near, SETTLE_TRACKING_ERROR, eps),
+            reverse=near,
         )
     return NHOrcaResult(holonomic=result, v=v, w=w, eps=eps, fallback=fallback, backward=back)
 

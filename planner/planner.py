@@ -205,6 +205,7 @@ class Planner:
                 moving=moving,
                 settle=(distance < SETTLE_DISTANCE)[known],  # NaN (no goal) compares False
                 backward=self.backward[known],
+                smooth_turns=True,  # no turn-rate chatter on heading noise (docs/control.md)
             )
             self.backward[:] = False
             self.backward[known] = result.backward
