@@ -15,9 +15,11 @@ import numpy as np
 
 from planner.assign import WarmAssignment
 from planner.control import V_PREF_PERTURBATION, check_gain, perturb_preferred, preferred_velocity
+from planner.failures import FailureDetector
 from planner.goals import Goals, generate_goals
 from planner.nhorca import nh_orca, warm_up
 from planner.obstacles import MovingObstacles, ObstacleSet, as_obstacle_set
+from planner.pathing import GoalPaths, Paths
 from planner.patterns import Pattern
 from planner.robot import RobotType
 from planner.showrun import CONVERGED_DISTANCE
@@ -62,6 +64,11 @@ class Planner:
         v_pref_perturbation: m/s, the largest random perturbation of v_pref that breaks the
             livelock of exactly symmetric situations (planner.control.perturb_preferred;
             seeded by ``seed``, so a run is deterministic); 0 switches it off.
+        arena_half: (2,) m, the arena's half extent: with obstacles, v_pref follows the
+            shortest path around them inflated by radius + eps_max (planner.pathing) through
+            waypoints inside the arena; None: a box 1 m beyond the obstacles.
+        failures: detect failed robots from their motion (planner.failures, the rule of
+            docs/architecture.md section 13); None: only robots told inactive are.
     """
 
     def __init__(
@@ -72,6 +79,8 @@ class Planner:
         ids: Sequence[int] | None = None,
         obstacles: ObstacleSet | Sequence[np.ndarray] = (),
         v_pref_perturbation: float = V_PREF_PERTURBATION,
+        arena_half: np.ndarray | Sequence[float] | None = None,
+        failures: FailureDetector | None = None,
     ) -> None:
         check_gain(robot.preferred_speed, robot.slowdown_distance, robot.control_period)
         self.robot = robot
@@ -90,6 +99,11 @@ class Planner:
         self.assigner = WarmAssignment()  # eq. 4 every tick, warm-started from the last one
         self.stopped = False
         self._goals_for: tuple[int, ...] | None = None  # active set the goals were made for
+        self.failures = failures
+        self._last_v: np.ndarray | None = None  # (n,) m/s commanded on the previous tick
+        self._arena_half = arena_half
+        self._paths = _paths_for(self.obstacles, robot, arena_half)
+        self._goal_paths: tuple[Goals, GoalPaths] | None = None  # the table of self.goals
 
     # ----------------------------------------------------------------------------- control
     def set_patterns(self, patterns: Sequence[Pattern]) -> None:
@@ -100,6 +114,12 @@ class Planner:
         self.goals = None
         self._goals_for = None
         self.stopped = False
+
+    def set_obstacles(self, obstacles: ObstacleSet | Sequence[np.ndarray]) -> None:
+        """New static obstacles (another show loaded): avoidance and paths from the next tick."""
+        self.obstacles = as_obstacle_set(obstacles)
+        self._paths = _paths_for(self.obstacles, self.robot, self._arena_half)
+        self._goal_paths = None
 
     def stop(self) -> None:
         """Operator stop: every robot gets v = w = 0 until set_patterns() is called again."""
@@ -131,6 +151,9 @@ class Planner:
             self.ids = np.arange(n, dtype=np.int64)
         active = np.ones(n, bool) if active is None else np.asarray(active, bool).copy()
         active &= np.all(np.isfinite(poses), axis=1)
+        if self.failures is not None:
+            last = self._last_v if self._last_v is not None and self._last_v.shape[0] == n else 0.0
+            active &= ~self.failures.update(stamp, poses, active, np.broadcast_to(last, (n,)))
         if self.velocities is None or self.velocities.shape[0] != n:
             self.velocities = np.zeros((n, 2))
             self.assignment = np.full(n, -1, dtype=np.int64)
@@ -155,7 +178,14 @@ class Planner:
 
         has_goal = goal_index >= 0
         preferred = np.zeros((n, 2))
-        if has_goal.any():
+        if has_goal.any() and self._paths is not None and obstacles is None:
+            preferred[has_goal] = self._path_table().preferred_velocity(
+                positions[has_goal],
+                goal_index[has_goal],
+                vp=self.robot.preferred_speed,
+                ka=self.robot.slowdown_distance,
+            )
+        elif has_goal.any():
             preferred[has_goal] = preferred_velocity(
                 positions[has_goal],
                 goal_pos[has_goal],
@@ -196,6 +226,10 @@ class Planner:
         v[~active] = 0.0
         w[~active] = 0.0
         holonomic[~active] = 0.0
+        if self.failures is not None:
+            self._last_v = v.copy()
+            probe = self.failures.probe(stamp)  # failed robots turn on the spot now and then
+            w = np.where(probe != 0.0, probe, w)
         self.velocities = holonomic.copy()
         distance = np.full(n, np.nan)
         distance[has_goal] = np.linalg.norm(goal_pos[has_goal] - positions[has_goal], axis=1)
@@ -214,6 +248,13 @@ class Planner:
         )
 
     # ----------------------------------------------------------------------------- goals
+    def _path_table(self) -> GoalPaths:
+        """The shortest-path table of the current goals (built when the goals change)."""
+        assert self.goals is not None and self._paths is not None
+        if self._goal_paths is None or self._goal_paths[0] is not self.goals:
+            self._goal_paths = (self.goals, self._paths.for_goals(self.goals.positions))
+        return self._goal_paths[1]
+
     def _ensure_goals(self, positions: np.ndarray, active: np.ndarray) -> None:
         key = tuple(np.flatnonzero(active).tolist())
         if self.goals is not None and key == self._goals_for:
@@ -250,6 +291,22 @@ class Planner:
         for pattern in self.patterns:
             inside |= pattern.contains(static, tol=tol)
         return inside
+
+
+def _paths_for(
+    obstacles: ObstacleSet, robot: RobotType, arena_half: np.ndarray | Sequence[float] | None
+) -> Paths | None:
+    """The visibility graph of the static obstacles (None without any)."""
+    if len(obstacles) == 0:
+        return None
+    if arena_half is None:
+        reach = max(float(np.abs(p).max()) for p in obstacles.polygons) + 1.0
+        arena_half = (reach, reach)
+    return Paths.build(
+        obstacles.polygons,
+        clearance=robot.radius + robot.max_tracking_error,
+        arena_half=arena_half,
+    )
 
 
 def assign_goals_partial(robots: np.ndarray, goals: np.ndarray) -> np.ndarray:

@@ -6,9 +6,27 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import box
+from shapely.geometry import LineString, Polygon, box
+from shapely.geometry.base import BaseGeometry
 
 from planner.patterns import Pattern, PatternError
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """A static obstacle (docs/architecture.md section 13): ``points`` (k, 2) m, counter-
+    clockwise, k >= 3 a polygon, k == 2 a wall segment (avoided from both sides)."""
+
+    name: str
+    points: np.ndarray
+
+    def scaled(self, factor: float) -> Obstacle:
+        return Obstacle(self.name, np.asarray(self.points, np.float64) * float(factor))
+
+    @property
+    def geometry(self) -> BaseGeometry:
+        pts = np.asarray(self.points, np.float64)
+        return LineString(pts) if pts.shape[0] == 2 else Polygon(pts)
 
 
 @dataclass(frozen=True)
@@ -38,11 +56,20 @@ class Show:
     robots: int
     steps: tuple[Step, ...]
     bands: bool = True
+    # static obstacles (docs/architecture.md section 13): the show file's own before loading;
+    # once loaded (swarmstage.shows.prepare_show) every obstacle of the run, the arena's too
+    obstacles: tuple[Obstacle, ...] = ()
 
     def scaled(self, factor: float) -> Show:
-        """Every pattern scaled by ``factor`` about the arena origin."""
+        """Every pattern and obstacle scaled by ``factor`` about the arena origin."""
         steps = tuple(s.scaled(factor) for s in self.steps)
-        return Show(self.name, self.robots, steps, self.bands)
+        obstacles = tuple(o.scaled(factor) for o in self.obstacles)
+        return Show(self.name, self.robots, steps, self.bands, obstacles)
+
+    @property
+    def obstacle_polygons(self) -> tuple[np.ndarray, ...]:
+        """The obstacles as (k, 2) CCW vertex arrays, m (what ORCA and the pathing take)."""
+        return tuple(o.points for o in self.obstacles)
 
 
 def validate_step(step: Step, arena_half_extent: np.ndarray) -> None:
@@ -70,3 +97,103 @@ def validate_step(step: Step, arena_half_extent: np.ndarray) -> None:
                     f"({where.x:.3f}, {where.y:.3f}); patterns of a step must not intersect",
                     pattern_index=i,
                 )
+
+
+# ------------------------------------------------------------------------------ obstacles
+def check_obstacle(points: np.ndarray, arena_half_extent: np.ndarray) -> None:
+    """Raise ValueError (the problem, in words) unless ``points`` (k, 2) m is a valid obstacle
+    of docs/architecture.md section 13: k >= 2 distinct consecutive vertices; for k >= 3 a
+    closed simple outline (no self-intersection) in counter-clockwise order; every vertex inside
+    the arena [-hx, hx] x [-hy, hy]. A ring given closed (last point = first) is refused: the
+    closing edge is implied, as in RVO2's addObstacle."""
+    pts = np.asarray(points, np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
+        raise ValueError(f"need at least 2 [x, y] points, got shape {pts.shape}")
+    k = pts.shape[0]
+    step = np.linalg.norm(np.diff(pts, axis=0, append=pts[:1] if k > 2 else pts[:0]), axis=1)
+    if np.any(step < 1e-9):
+        i = int(np.argmax(step < 1e-9))
+        if k > 2 and i == k - 1:
+            raise ValueError(
+                "the last point repeats the first: list each vertex once (the outline is "
+                "closed by the edge from the last point back to the first)"
+            )
+        raise ValueError(f"points {i} and {(i + 1) % k} coincide (a zero-length edge)")
+    if k >= 3:
+        ring = Polygon(pts)
+        if not ring.is_valid:
+            raise ValueError(
+                f"the outline is not a simple closed polygon ({shapely.is_valid_reason(ring)})"
+            )
+        x, y = pts[:, 0], pts[:, 1]
+        signed = 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+        if signed <= 0:
+            raise ValueError(
+                "points must be counter-clockwise (RVO2's addObstacle; the inside on the left "
+                "of every edge): reverse their order"
+            )
+    hx, hy = (float(v) for v in np.asarray(arena_half_extent, np.float64).reshape(2))
+    outside = (np.abs(pts[:, 0]) > hx + 1e-9) | (np.abs(pts[:, 1]) > hy + 1e-9)
+    if outside.any():
+        i = int(np.argmax(outside))
+        raise ValueError(
+            f"point {i} {pts[i].tolist()} lies outside the arena "
+            f"[{-hx:g}, {hx:g}] x [{-hy:g}, {hy:g}] m"
+        )
+
+
+def border_walls(arena_half_extent: np.ndarray) -> tuple[Obstacle, ...]:
+    """The arena border as four wall segments (``[arena] walls = true``)."""
+    hx, hy = (float(v) for v in np.asarray(arena_half_extent, np.float64).reshape(2))
+    corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+    names = ("wall south", "wall east", "wall north", "wall west")
+    return tuple(Obstacle(names[i], np.array([corners[i], corners[(i + 1) % 4]])) for i in range(4))
+
+
+def inflated_obstacles(obstacles: tuple[Obstacle, ...], clearance: float) -> BaseGeometry:
+    """The union of the obstacles grown by ``clearance`` m (robot radius + eps_max): no goal
+    may lie in it."""
+    if not obstacles:
+        return Polygon()
+    return shapely.unary_union([o.geometry.buffer(clearance) for o in obstacles])
+
+
+def clip_step(step: Step, obstacles: tuple[Obstacle, ...], clearance: float) -> Step:
+    """The step with every pattern minus the obstacles inflated by ``clearance`` m, so no goal
+    lies within a robot radius + eps_max of an obstacle. Raises PatternError (with
+    ``pattern_index``) for a pattern the obstacles cover entirely, naming the obstacle."""
+    if not obstacles:
+        return step
+    solid = inflated_obstacles(obstacles, clearance)
+    out = []
+    for i, p in enumerate(step.patterns):
+        if not p.geometry.intersects(solid):
+            out.append(p)
+            continue
+        rest = p.geometry.difference(solid)
+        if p.is_line:
+            rest = shapely.line_merge(rest) if not rest.is_empty else rest
+            rest = _only(rest, ("LineString", "MultiLineString"))
+        else:
+            rest = _only(rest, ("Polygon", "MultiPolygon"))
+        if rest.is_empty or (rest.length if p.is_line else rest.area) < 1e-12:
+            names = [
+                o.name for o in obstacles if o.geometry.buffer(clearance).intersects(p.geometry)
+            ]
+            raise PatternError(
+                f"pattern lies wholly inside obstacle {', '.join(map(repr, names))} inflated by "
+                f"{clearance:.3f} m (robot radius + eps_max): nothing left to draw",
+                pattern_index=i,
+            )
+        out.append(Pattern(p.kind, rest, p.color))
+    return Step(step.name, step.hold, tuple(out))
+
+
+def _only(geom: BaseGeometry, kinds: tuple[str, ...]) -> BaseGeometry:
+    """The parts of ``geom`` of the given geometry types (a difference can leave points)."""
+    if geom.is_empty or geom.geom_type in kinds:
+        return geom
+    parts = [g for g in getattr(geom, "geoms", []) if g.geom_type in kinds and not g.is_empty]
+    if not parts:
+        return Polygon() if "Polygon" in kinds else LineString()
+    return shapely.unary_union(parts)

@@ -215,6 +215,44 @@ class SimCamera:
                 self.render_model, profile, np.random.default_rng([seed, 3]), seed
             )
         self._previous: tuple[float, np.ndarray] | None = None  # (t, poses) of the last render
+        self.obstacles: tuple[np.ndarray, ...] = ()  # static obstacles, drawn dark
+        self.intruders = None  # simrobots.intruders.Intruders, dark disks occluding the LEDs
+        self._obstacle_pixels: np.ndarray | None = None  # flat pixel indices of the obstacles
+
+    def set_scene(self, obstacles: Sequence[np.ndarray] = (), intruders=None) -> None:
+        """What else is in the arena (docs/architecture.md section 13): static obstacles
+        ((k, 2) m polygons, 2 points a wall) and intruders (simrobots.intruders.Intruders),
+        drawn as dark shapes (grey 0) over every frame, hiding the LEDs they cover."""
+        self.obstacles = tuple(np.asarray(p, np.float64).reshape(-1, 2) for p in obstacles)
+        self.intruders = intruders
+        self._obstacle_pixels = None
+
+    def _paint_scene(self, img: np.ndarray, t: float) -> np.ndarray:
+        import cv2
+
+        if self.obstacles and self._obstacle_pixels is None:
+            mask = np.zeros(img.shape, np.uint8)
+            for poly in self.obstacles:
+                ring = _densify(poly, closed=poly.shape[0] > 2)
+                uv = self.render_model.arena_to_pixels(ring)
+                pts = np.rint(uv[np.all(np.isfinite(uv), axis=1)]).astype(np.int32)
+                if poly.shape[0] > 2:
+                    cv2.fillPoly(mask, [pts], 1)
+                else:
+                    cv2.polylines(mask, [pts], False, 1, thickness=4)
+            self._obstacle_pixels = np.flatnonzero(mask)
+        if self._obstacle_pixels is not None and self._obstacle_pixels.size:
+            img.ravel()[self._obstacle_pixels] = 0
+        if self.intruders is not None and len(self.intruders):
+            _, pos, _, radii = self.intruders.at(t)
+            angle = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)
+            ring = np.column_stack([np.cos(angle), np.sin(angle)])
+            for c, r in zip(pos, radii, strict=True):
+                uv = self.render_model.arena_to_pixels(c + r * ring)
+                pts = np.rint(uv[np.all(np.isfinite(uv), axis=1)]).astype(np.int32)
+                if pts.shape[0] >= 3:
+                    cv2.fillPoly(img, [pts], 0)
+        return img
 
     @classmethod
     def from_config(cls, camera: object, fleet: object, **options: object) -> SimCamera:
@@ -321,7 +359,7 @@ class SimCamera:
             self.dropped += 1
             return None
         if self._realistic is not None:
-            return self._render_realistic(poses, t, rate)
+            return self._paint_scene(self._render_realistic(poses, t, rate), t)
         uv, ids = self.spot_centres(poses, t)
         ruv, rradius, rgain = self.reflection_centres(t)
         radius = np.concatenate([np.full(uv.shape[0], self.led_spot_radius_px), rradius])
@@ -329,7 +367,8 @@ class SimCamera:
         # the spot size comes from the optics at the nominal LED brightness; a dimmer LED
         # (jitter) gives a smaller saturated disc, as on the real sensor
         nominal = np.concatenate([np.full(uv.shape[0], self.led_gain), rgain * self.led_gain])
-        return self.render_spots(np.concatenate([uv, ruv]), radius, gain, nominal_gain=nominal)
+        img = self.render_spots(np.concatenate([uv, ruv]), radius, gain, nominal_gain=nominal)
+        return self._paint_scene(img, t)
 
     def _rate(self, poses: np.ndarray, t: float, pose_rate: np.ndarray | None) -> np.ndarray:
         previous, self._previous = self._previous, (float(t), poses.copy())
@@ -467,3 +506,15 @@ class SimCamera:
         np.clip(img, 0.0, 255.0, out=img)
         img += np.float32(0.5)
         return img.astype(np.uint8)
+
+
+def _densify(points: np.ndarray, *, closed: bool, step: float = 0.01) -> np.ndarray:
+    """Points every ``step`` m along a polyline (closed: back to the first), so that its image
+    follows the lens distortion."""
+    pts = np.vstack([points, points[:1]]) if closed else points
+    out = []
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        k = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        out.append(a + np.linspace(0.0, 1.0, k, endpoint=False)[:, None] * (b - a))
+    out.append(pts[-1:])
+    return np.vstack(out)

@@ -93,6 +93,7 @@ class World:
         self.referee = Referee()
         self.odometer = np.zeros(n)  # (n,) path length travelled by each robot, m
         self._rng = np.random.default_rng(seed)
+        self.obstacle_referee = None  # simrobots.intruders.ObstacleReferee, see watch_obstacles
         self._check_contacts()
 
     @property
@@ -178,7 +179,15 @@ class World:
         self.poses[:, 1] += chord * np.sin(heading)
         self.poses[:, 2] = wrap_angle(theta + dtheta)
 
+    def watch_obstacles(self, referee) -> None:
+        """Let ``referee`` (a simrobots.intruders.ObstacleReferee) count robots touching
+        static obstacles and intruders at every sub-step, as contacts between robots are."""
+        self.obstacle_referee = referee
+        referee.check(self.time, self.poses[:, :2], self.radii)
+
     def _check_contacts(self) -> None:
+        if self.obstacle_referee is not None:
+            self.obstacle_referee.check(self.time, self.poses[:, :2], self.radii)
         n = self.n
         if n < 2:
             return

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from planner.robot import RobotType
+from planner.show import Obstacle, border_walls, check_obstacle
 
 
 class ConfigError(ValueError):
@@ -206,10 +207,14 @@ def _resolve(name_or_path: str | Path, sub: str) -> Path:
 
 @dataclass(frozen=True)
 class ArenaConfig:
-    """The arena: a rectangle in metres centred on the origin."""
+    """The arena: a rectangle in metres centred on the origin, and its static obstacles
+    (``[[obstacle]]`` tables, docs/architecture.md section 13; ``walls``: the border is an
+    obstacle too). A scaled arena (a simulated show for more robots) scales its obstacles."""
 
     name: str
     size: tuple[float, float]  # (width along x, height along y), m
+    obstacles: tuple[Obstacle, ...] = ()
+    walls: bool = False
 
     @property
     def half_extent(self) -> np.ndarray:
@@ -217,7 +222,44 @@ class ArenaConfig:
         return 0.5 * np.asarray(self.size, dtype=np.float64)
 
     def scaled(self, factor: float) -> ArenaConfig:
-        return ArenaConfig(self.name, (self.size[0] * factor, self.size[1] * factor))
+        return ArenaConfig(
+            self.name,
+            (self.size[0] * factor, self.size[1] * factor),
+            tuple(o.scaled(factor) for o in self.obstacles),
+            self.walls,
+        )
+
+    @property
+    def all_obstacles(self) -> tuple[Obstacle, ...]:
+        """The arena's obstacles, with the border's four walls when ``walls``."""
+        return self.obstacles + (border_walls(self.half_extent) if self.walls else ())
+
+
+def parse_obstacles(data: Any, where: Where, arena_half_extent: np.ndarray) -> tuple[Obstacle, ...]:
+    """``[[obstacle]]`` tables (``name``, ``points``: counter-clockwise [x, y] m, 2 points a
+    wall) into Obstacles, each checked by planner.show.check_obstacle; ``where`` is the
+    ``obstacle`` key. Names must be unique."""
+    if not isinstance(data, list):
+        raise where.error("must be an array of [[obstacle]] tables")
+    out: list[Obstacle] = []
+    seen: dict[str, int] = {}
+    for i, item in enumerate(data):
+        w = where / i
+        item = table(item, w)
+        check_keys(item, w, {"name", "points"}, {"name", "points"})
+        name = string(item["name"], w / "name")
+        if name in seen:
+            raise (w / "name").error(
+                f"duplicate obstacle name {name!r} (also obstacle[{seen[name]}])"
+            )
+        seen[name] = i
+        points = array(item["points"], w / "points", (None, 2))
+        try:
+            check_obstacle(points, arena_half_extent)
+        except ValueError as e:
+            raise (w / "points").error(f"obstacle {name!r}: {e}") from None
+        out.append(Obstacle(name, points))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -258,14 +300,20 @@ def load_arena(path: str | Path | None = None) -> ArenaFile:
     path = Path(path) if path is not None else config_dir() / "arena.toml"
     data = read_toml(path)
     where = Where(path)
-    check_keys(data, where, {"arena", "camera"}, {"arena", "camera"})
+    check_keys(data, where, {"arena", "camera", "obstacle"}, {"arena", "camera"})
     a = table(data["arena"], where / "arena")
     wa = where / "arena"
-    check_keys(a, wa, {"name", "size"}, {"name", "size"})
+    check_keys(a, wa, {"name", "size", "walls"}, {"name", "size"})
     size = array(a["size"], wa / "size", (2,))
     if np.any(size <= 0):
         raise (wa / "size").error(f"must be > 0, got {size.tolist()}")
-    arena = ArenaConfig(string(a["name"], wa / "name"), (float(size[0]), float(size[1])))
+    walls = a.get("walls", False)
+    if not isinstance(walls, bool):
+        raise (wa / "walls").error(f"must be true or false, got {walls!r}")
+    obstacles = parse_obstacles(data.get("obstacle", []), where / "obstacle", 0.5 * size)
+    arena = ArenaConfig(
+        string(a["name"], wa / "name"), (float(size[0]), float(size[1])), obstacles, walls
+    )
     camera = parse_camera(data["camera"], where / "camera")
     return ArenaFile(arena, camera)
 

@@ -17,10 +17,11 @@ import numpy as np
 from planner.planner import Planner
 from planner.robot import RobotType
 from planner.showrun import ShowRunner
+from simrobots.intruders import Intruders
 from swarmstage.measure import Meter, Referee, RunResult, TraceRecorder, build_result
 from swarmstage.progress import Progress
 from swarmstage.shows import LoadedShow
-from swarmstage.simulation import Events, SimOptions, make_world
+from swarmstage.simulation import Events, SimOptions, add_obstacle_figures, make_world
 
 
 def run_ideal(
@@ -36,7 +37,14 @@ def run_ideal(
     ids = np.arange(1, n + 1, dtype=np.int64)
     world, rng = make_world(robot, show, robots, options)
     events = Events(options, ids)
-    planner = Planner(robot, seed=options.seed, ids=ids)
+    planner = Planner(
+        robot,
+        seed=options.seed,
+        ids=ids,
+        obstacles=show.show.obstacle_polygons,
+        arena_half=show.arena.half_extent,
+    )
+    intruders = Intruders(options.intruders)
     runner = ShowRunner(
         show.show,
         max_speed=robot.max_speed,
@@ -57,7 +65,9 @@ def run_ideal(
         if options.duration is not None and t >= options.duration - 1e-9:
             break
         events.apply(t, world, show.arena.half_extent, rng, robot, active, meter.event)
-        cmds = planner.step(world.poses, t, active=active)
+        # the planner is given the intruders directly (in the full loop: the obstacles key)
+        _, pos, vel, rad = intruders.at(t)
+        cmds = planner.step(world.poses, t, active=active, moving=(pos, vel, rad))
         step = runner.step
         meter.tick(t, world.positions, cmds.goal, step, runner.step_name, cmds.v, cmds.w)
         trace.add(t, world.poses, cmds.goal, cmds.v, cmds.w, step, world.alive)
@@ -77,7 +87,7 @@ def run_ideal(
                 time.sleep(lag)
     meter.close()
     ref = world.referee
-    return build_result(
+    result = build_result(
         meter,
         trace,
         sim_time=world.time,
@@ -86,3 +96,5 @@ def run_ideal(
         extra={"loop": "ideal", "reassignments": planner.reassignments, "ticks": tick},
         referee=Referee(ref.contacts, ref.wheel_limit_breaches, float(ref.min_separation)),
     )
+    add_obstacle_figures(result, world, show, options)
+    return result

@@ -8,6 +8,8 @@ Entity paths mirror the bus keys:
     arena/goals                Points2D: goals in their pattern colour
     arena/assignment           LineStrips2D: robot -> assigned goal
     arena/patterns             LineStrips2D: outlines of the current step's patterns
+    arena/obstacles            LineStrips2D, static: the static obstacles' outlines (section 13)
+    arena/intruders            Points2D: the moving obstacles of the obstacles key
     arena/min_separation       Scalars: the minimum centre distance between robots, m
     camera/frame               EncodedImage: the camera frame, downsampled, JPEG
     camera/detections          Points2D: detections in the downsampled frame's pixels
@@ -41,6 +43,7 @@ from swarmstage.messages import (
     CommandsMsg,
     FrameMsg,
     GoalsMsg,
+    ObstaclesMsg,
     PatternOutline,
     PatternsMsg,
     PosesMsg,
@@ -48,6 +51,7 @@ from swarmstage.messages import (
 from swarmstage.node import Node
 
 DEFAULT_COLOUR = np.array([200, 200, 200], np.uint8)
+OBSTACLE_COLOUR = np.array([40, 40, 40], np.uint8)  # obstacles and intruders: dark
 LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
 
 
@@ -129,6 +133,7 @@ class Monitor:
         trail_length: int = 100,
         frame_scale: float = 0.25,
         jpeg_quality: int = 75,
+        obstacles: tuple[np.ndarray, ...] = (),
     ) -> None:
         if not 0 < frame_scale <= 1:
             raise ValueError(f"frame_scale must be in (0, 1], got {frame_scale}")
@@ -151,6 +156,8 @@ class Monitor:
         corners = np.array([[-w, -h], [w, -h], [w, h], [-w, h], [-w, -h]]) / 2
         self.rec.log("arena", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
         self.rec.log("arena/bounds", rr.LineStrips2D([corners], colors=[[90, 90, 90]]), static=True)
+        if obstacles:
+            self.log_static_obstacles(obstacles)
 
     # ------------------------------------------------------------------ time
 
@@ -286,6 +293,26 @@ class Monitor:
             static=True,
         )
 
+    def log_static_obstacles(self, polygons: tuple[np.ndarray, ...]) -> None:
+        """``arena/obstacles``, static: the obstacles' outlines ((k, 2) m; rings closed, walls
+        as segments), dark (docs/architecture.md section 13)."""
+        strips = [
+            np.vstack([p, p[:1]]) if len(p) > 2 else np.asarray(p)
+            for p in (np.asarray(q, np.float64) for q in polygons)
+        ]
+        self.rec.log(
+            "arena/obstacles",
+            rr.LineStrips2D(strips, colors=[OBSTACLE_COLOUR], radii=0.004),
+            static=True,
+        )
+
+    def log_moving_obstacles(self, msg: ObstaclesMsg) -> None:
+        """``arena/intruders``: the moving obstacles of the obstacles key as dark discs."""
+        self.rec.log(
+            "arena/intruders",
+            rr.Points2D(msg.positions, radii=msg.radii, colors=[OBSTACLE_COLOUR]),
+        )
+
     def log_min_separation(self, metres: float) -> None:
         """The minimum centre distance between any two robots this tick, m."""
         self.rec.log("arena/min_separation", rr.Scalars(float(metres)))
@@ -380,6 +407,7 @@ class MonitorNode:
         node.subscribe(k.cmd, CommandsMsg, self.on_commands, latest_only=True)
         node.subscribe(k.clock, ClockMsg, self.on_clock, latest_only=True)
         node.subscribe(k.frame, FrameMsg, self.on_frame, latest_only=True)
+        node.subscribe(k.obstacles, ObstaclesMsg, self.monitor.log_moving_obstacles)
 
     def on_clock(self, msg: ClockMsg) -> None:
         self.monitor.set_time(tick=msg.tick, time=msg.time)

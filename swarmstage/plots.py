@@ -28,11 +28,41 @@ def _filled(geometry, color):
     return PathPatch(path, facecolor=color, alpha=0.25, lw=0)
 
 
+OBSTACLE_COLOR = "0.15"  # obstacles and intruders are dark, as in the camera frames
+
+
+def draw_obstacles(ax, trace: dict[str, np.ndarray], sel: np.ndarray) -> None:
+    """The run's static obstacles (trace key ``obstacles``: filled dark polygons, walls as thick
+    dark lines) and the intruders of rows ``sel`` (trace key ``intruder``: their track dashed,
+    their disc where it was last seen in the step)."""
+    from matplotlib.patches import Circle, Polygon
+
+    for poly in trace.get("obstacles", ()):
+        poly = np.asarray(poly, np.float64)
+        if poly.shape[0] >= 3:
+            ax.add_patch(Polygon(poly, closed=True, facecolor=OBSTACLE_COLOR, edgecolor="k"))
+        else:
+            ax.plot(poly[:, 0], poly[:, 1], color=OBSTACLE_COLOR, lw=3, solid_capstyle="butt")
+    intruder = trace.get("intruder")
+    if intruder is None or intruder.size == 0 or sel.size == 0:
+        return
+    part = intruder[sel]  # (T, k, 3)
+    for j in range(part.shape[1]):
+        seen = np.flatnonzero(np.isfinite(part[:, j, 0]))
+        if not seen.size:
+            continue
+        xy = part[seen, j, :2]
+        ax.plot(xy[:, 0], xy[:, 1], "--", color=OBSTACLE_COLOR, lw=1.0)
+        last = part[seen[-1], j]
+        ax.add_patch(Circle(last[:2], last[2], facecolor=OBSTACLE_COLOR, alpha=0.6, lw=0))
+
+
 def plot_trajectories(
     trace: dict[str, np.ndarray], show: Show, arena_half: np.ndarray, path: str | Path
 ) -> None:
     """One panel per show step: the step's patterns in their colours, each robot's path during
-    the step, start positions as light blue stars and end positions as black circles."""
+    the step, start positions as light blue stars and end positions as black circles; static
+    obstacles and intruders dark (:func:`draw_obstacles`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -66,6 +96,7 @@ def plot_trajectories(
                     ax.plot(ring[:, 0], ring[:, 1], color=color, lw=0.8, alpha=0.6)
             if not pattern.is_line:
                 ax.add_patch(_filled(pattern.geometry, color))
+        draw_obstacles(ax, trace, sel)
         if sel.size:
             pose = trace["pose"][sel]
             for i in range(pose.shape[1]):

@@ -22,7 +22,10 @@ def record_trace(path: str | Path, trace: dict[str, np.ndarray], show: LoadedSho
 
     rec, _ = open_recording(record=path)
     monitor = Monitor(
-        rec, arena_size=tuple(show.arena.size), robot_radius=float(trace["radius"][0])
+        rec,
+        arena_size=tuple(show.arena.size),
+        robot_radius=float(trace["radius"][0]),
+        obstacles=show.show.obstacle_polygons,
     )
     ids = trace["id"].astype(np.int64)
     n = ids.shape[0]

@@ -29,7 +29,7 @@ from planner import patterns as P
 from planner.goals import CapacityError, fit_lines, generate_goals
 from planner.patterns import Pattern, PatternError
 from planner.robot import RobotType
-from planner.show import Show, Step, validate_step
+from planner.show import Obstacle, Show, Step, check_obstacle, clip_step, validate_step
 from swarmstage.config import (
     ArenaConfig,
     ConfigError,
@@ -41,6 +41,7 @@ from swarmstage.config import (
     load_arena,
     load_robot_type,
     number,
+    parse_obstacles,
     read_toml,
     string,
     table,
@@ -182,14 +183,16 @@ def prepare_show(
     scale = scale_for(n, show.robots)
     show = show.scaled(scale)
     arena = arena.scaled(scale)
-    spacing = (robot or load_robot_type("epuck")).min_goal_spacing
+    robot = robot or load_robot_type("epuck")
+    spacing = robot.min_goal_spacing
     if show.bands:
         # lines too crowded for n robots become bands (planner.goals.fit_lines)
         steps = tuple(
             Step(s.name, s.hold, fit_lines(s.patterns, n, spacing, check=check_goals))
             for s in show.steps
         )
-        show = Show(show.name, show.robots, steps, show.bands)
+        show = Show(show.name, show.robots, steps, show.bands, show.obstacles)
+    show = place_obstacles(show, arena, where, robot, scale)
     for i, step in enumerate(show.steps):
         try:
             validate_step(step, arena.half_extent)
@@ -215,7 +218,10 @@ def prepare_show(
 def parse_show(data: dict[str, Any], where: Where, base_dir: Path) -> Show:
     """Build an unscaled Show from a parsed show file (``base_dir`` resolves asset files)."""
     check_keys(
-        data, where, {"name", "robots", "step", "description", "bands"}, {"name", "robots", "step"}
+        data,
+        where,
+        {"name", "robots", "step", "description", "bands", "obstacle"},
+        {"name", "robots", "step"},
     )
     name = string(data["name"], where / "name")
     robots = integer(data["robots"], where / "robots", minimum=1)
@@ -228,7 +234,55 @@ def parse_show(data: dict[str, Any], where: Where, base_dir: Path) -> Show:
     if not isinstance(items, list) or not items:
         raise (where / "step").error("must be a non-empty array of [[step]] tables")
     steps = tuple(parse_step(item, where / "step" / i, base_dir) for i, item in enumerate(items))
-    return Show(name, robots, steps, bands)
+    return Show(name, robots, steps, bands, parse_show_obstacles(data, where))
+
+
+def parse_show_obstacles(data: dict[str, Any], where: Where) -> tuple[Obstacle, ...]:
+    """A show file's top-level ``[[obstacle]]`` tables (unscaled; docs/architecture.md section
+    13). Their place in the arena is checked once the show is scaled (prepare_show)."""
+    if "obstacle" not in data:
+        return ()
+    # the arena is not known yet: only the form here, the bounds in prepare_show
+    return parse_obstacles(data["obstacle"], where / "obstacle", np.array([np.inf, np.inf]))
+
+
+def place_obstacles(
+    show: Show, arena: ArenaConfig, where: Where, robot: RobotType, scale: float
+) -> Show:
+    """The scaled show with every obstacle of the run (the arena's, the border walls, the
+    show's own) and its patterns clipped by them inflated by the robot radius + eps_max.
+    ConfigError naming the obstacle or pattern: a show obstacle that leaves the arena or
+    overlaps another, a pattern the obstacles cover entirely."""
+    half = arena.half_extent
+    scaled_note = f" (scaled by {scale:.3f})" if scale != 1 else ""
+    for i, ob in enumerate(show.obstacles):
+        try:
+            check_obstacle(ob.points, half)
+        except ValueError as e:
+            raise (where / "obstacle" / i / "points").error(
+                f"obstacle {ob.name!r}{scaled_note}: {e}"
+            ) from None
+    everything = arena.all_obstacles + show.obstacles
+    names = [o.name for o in arena.all_obstacles]
+    for i, ob in enumerate(show.obstacles):
+        if ob.name in names:
+            raise (where / "obstacle" / i / "name").error(
+                f"obstacle {ob.name!r} is already an obstacle of the arena (or its walls)"
+            )
+        names.append(ob.name)
+    if not everything:
+        return show
+    clearance = robot.radius + robot.max_tracking_error
+    steps = []
+    for i, step in enumerate(show.steps):
+        try:
+            steps.append(clip_step(step, everything, clearance))
+        except PatternError as e:
+            w = where / "step" / i
+            if e.pattern_index is not None:
+                w = w / "pattern" / e.pattern_index
+            raise w.error(e.reason + scaled_note) from None
+    return Show(show.name, show.robots, tuple(steps), show.bands, everything)
 
 
 def parse_step(data: Any, where: Where, base_dir: Path) -> Step:

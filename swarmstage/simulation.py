@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.robot import RobotType
+from simrobots.intruders import Intruder, Intruders, ObstacleReferee
 from simrobots.world import World, WorldConfig, random_free_poses
 from swarmstage.shows import LoadedShow
 
@@ -30,14 +31,14 @@ class SimOptions:
     step_timeout_factor: float = 4.0  # the show runner's: a step times out after
     step_timeout_pad: float = 30.0  # factor * bound + pad s (planner.showrun)
     realtime: bool = False
+    intruders: tuple[Intruder, ...] = ()  # --intruder: disks walking through (section 13)
 
 
 def make_world(robot: RobotType, show: LoadedShow, robots: int, options: SimOptions):
-    """The simulated world with random, non-overlapping starts; returns (world, rng)."""
+    """The simulated world with random, non-overlapping starts clear of the static obstacles,
+    its referee counting robots that touch an obstacle or an intruder; returns (world, rng)."""
     rng = np.random.default_rng(options.seed)
-    start = random_free_poses(
-        robots, show.arena.half_extent, robot.min_goal_spacing + 0.01, rng, margin=robot.diameter
-    )
+    start = free_start(robot, show, robots, rng)
     world = World(
         robot,
         start,
@@ -46,7 +47,49 @@ def make_world(robot: RobotType, show: LoadedShow, robots: int, options: SimOpti
         ),
         seed=options.seed + 1,
     )
+    polygons = show.show.obstacle_polygons
+    if polygons or options.intruders:
+        world.watch_obstacles(ObstacleReferee(polygons, Intruders(options.intruders)))
     return world, rng
+
+
+def free_start(
+    robot: RobotType, show: LoadedShow, robots: int, rng: np.random.Generator
+) -> np.ndarray:
+    """(robots, 3) random starts, apart, each at least radius + eps_max + 1 cm from every
+    static obstacle (docs/architecture.md section 13). Without obstacles the draw is the one
+    of before (same starts for a seed)."""
+    half = show.arena.half_extent
+    spacing = robot.min_goal_spacing + 0.01
+    polygons = show.show.obstacle_polygons
+    if not polygons:
+        return random_free_poses(robots, half, spacing, rng, margin=robot.diameter)
+    from planner.show import inflated_obstacles
+
+    solid = inflated_obstacles(show.show.obstacles, robot.radius + robot.max_tracking_error + 0.01)
+    import shapely
+
+    for _ in range(50):
+        cand = random_free_poses(4 * robots + 8, half, spacing, rng, margin=robot.diameter)
+        ok = ~shapely.contains_xy(solid, cand[:, 0], cand[:, 1])
+        ok &= shapely.distance(solid, shapely.points(cand[:, :2])) > 0
+        if np.count_nonzero(ok) >= robots:
+            return cand[ok][:robots]
+    raise ValueError(f"cannot place {robots} robots clear of the obstacles")
+
+
+def intruder_trace(options: SimOptions, times: np.ndarray) -> np.ndarray:
+    """The trace key ``intruder``: (T, k, 3) x, y, radius at ``times`` (T,), NaN while absent."""
+    return Intruders(options.intruders).trace(times)
+
+
+def obstacle_trace(show: LoadedShow) -> np.ndarray:
+    """The trace key ``obstacles``: an object array of the (m, 2) CCW polygons the run used."""
+    polys = show.show.obstacle_polygons
+    out = np.empty(len(polys), dtype=object)
+    for i, p in enumerate(polys):
+        out[i] = np.asarray(p, np.float64)
+    return out
 
 
 EventSink = Callable[[str, float, list[int]], object]  # (kind, time s, robot ids)
@@ -119,3 +162,14 @@ def perturb(
     )
     world.teleport(moved, poses)
     return moved
+
+
+def add_obstacle_figures(result, world: World, show: LoadedShow, options: SimOptions) -> None:
+    """Put what section 13 adds into a run's result: the trace keys ``obstacles`` and
+    ``intruder`` and, when the run had either, the referee's counts under ``obstacles`` in
+    the summary (contacts with obstacles and intruders, closest approaches, m)."""
+    result.trace["obstacles"] = obstacle_trace(show)
+    result.trace["intruder"] = intruder_trace(options, result.trace["t"])
+    ref = world.obstacle_referee
+    if ref is not None:
+        result.extra["obstacles"] = ref.summary()

@@ -342,6 +342,8 @@ class Stack:
             state_path=self.planner_state,
             pose_timeout=None if self.lockstep else self.pose_timeout,
             step_timeout=self.step_timeout,
+            arena_half=self.arena.arena.half_extent,
+            detect_failures=True,
         )
 
     def radio_node(self, node: Node, port: str | None = None):
@@ -378,7 +380,10 @@ class Stack:
         if uri:
             print(f"rerun: serving on {uri} (connect a viewer: rerun --connect {uri})", flush=True)
         monitor = Monitor(
-            rec, arena_size=tuple(self.arena.arena.size), robot_radius=self.robot.radius
+            rec,
+            arena_size=tuple(self.arena.arena.size),
+            robot_radius=self.robot.radius,
+            obstacles=self.show.show.obstacle_polygons,
         )
         return MonitorHandle(MonitorNode(node, monitor), monitor)
 

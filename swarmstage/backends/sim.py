@@ -23,7 +23,7 @@ from swarmstage.measure import Referee, RunResult
 from swarmstage.node import Node
 from swarmstage.progress import Progress
 from swarmstage.runner import NodeThread, Run
-from swarmstage.simulation import SimOptions, make_world
+from swarmstage.simulation import SimOptions, add_obstacle_figures, make_world
 from swarmstage.stack import Stack
 
 log = logging.getLogger(__name__)
@@ -157,25 +157,31 @@ def run_sim(
         "firmware_rejected": sim.bank.parser.rejected,
     }
     ref = world.referee
-    return measure.result(
+    result = measure.result(
         wall_time=time.monotonic() - wall0,
         sim_time=world.time,
         extra=extra,
         referee=Referee(ref.contacts, ref.wheel_limit_breaches, float(ref.min_separation)),
         events=sim.events_applied,
     )
+    add_obstacle_figures(result, world, show, options)
+    return result
 
 
 def sim_camera(stack: Stack, options: SimOptions) -> Any:
     """The simulated overhead camera of a run (the one place its model is chosen): the stack's
     (scaled) calibration, the fleet's LED codes, seeded from the run's seed."""
     from simrobots.camera import SimCamera
+    from simrobots.intruders import Intruders
 
     # a bank of noise frames (~84 MB at 1280x1024), fewer of them for larger sensors
     bank = max(2, int(16 / stack.show.scale**2))
-    return SimCamera.from_config(
+    camera = SimCamera.from_config(
         stack.arena.camera, stack.fleet, seed=options.seed + 2, noise_bank=bank
     )
+    # the static obstacles and the intruders, dark in every frame (section 13)
+    camera.set_scene(stack.show.show.obstacle_polygons, Intruders(options.intruders))
+    return camera
 
 
 def run_full(

@@ -34,6 +34,17 @@ def _fail(text: str) -> tuple[float, tuple[int, ...]]:
     return value
 
 
+def _intruder(text: str):
+    from simrobots.intruders import Intruder
+
+    try:
+        return Intruder.parse(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(
+            f"expected T0:T1:X0,Y0:X1,Y1:R (s, s, m, m, m), got {text!r}: {e}"
+        ) from None
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robots", type=int, default=10, help="number of robots (default 10)")
     p.add_argument("--show", default="paper", help="built-in show name or show .toml file")
@@ -58,7 +69,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="T:ID[,ID]",
-        help="these robots stop dead at time T",
+        help="these robots stop dead at time T (the planner notices: commanded, not moving)",
+    )
+    p.add_argument(
+        "--intruder",
+        type=_intruder,
+        action="append",
+        default=[],
+        metavar="T0:T1:X0,Y0:X1,Y1:R",
+        help="a disk of radius R m walking from (X0, Y0) at T0 s to (X1, Y1) at T1 s "
+        "(arena metres after scaling), published on the obstacles key; repeatable",
     )
     p.add_argument(
         "--loop",
@@ -97,11 +117,6 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit("swarmstage sim: --robots must be >= 1")
     if args.loop == "ideal" and (args.processes or args.serve or args.endpoint):
         raise SystemExit("swarmstage sim: --processes, --serve and --endpoint need the full loop")
-    if args.loop == "full" and args.fail:
-        raise SystemExit(
-            "swarmstage sim: --fail needs --loop ideal (in the full loop a stopped robot is "
-            "only noticed when the tracker loses it)"
-        )
     robot = load_robot_type(args.robot_type)
     show = load_show(args.show, robots=args.robots)
     options = SimOptions(
@@ -109,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
         perturb=tuple(args.perturb),
         fail=tuple(args.fail),
+        intruders=tuple(args.intruder),
         wheel_noise_rel=args.noise,
         realtime=args.realtime,
     )
@@ -151,7 +167,9 @@ def run(args: argparse.Namespace) -> int:
 
         record_trace(args.record, result.trace, show)
     print_summary(summary, sys.stdout)
-    return 0 if result.completed and result.contacts == 0 else 1
+    touched = summary.get("obstacles", {})
+    obstacle_contacts = touched.get("obstacle_contacts", 0) + touched.get("intruder_contacts", 0)
+    return 0 if result.completed and result.contacts == 0 and obstacle_contacts == 0 else 1
 
 
 def write_summary(path: str, summary: dict) -> None:
@@ -186,6 +204,18 @@ def print_summary(s: dict, out, *, clock: str = "simulated") -> None:
         after = "never" if r["recovered_after"] is None else f"{r['recovered_after']:.1f} s"
         print(
             f"{r['kind']} at {r['time']:.1f} s, robots {r['robots']}: re-formed after {after}",
+            file=out,
+        )
+    ob = s.get("obstacles")
+    if ob:
+
+        def mm(x):
+            return "-" if x is None else f"{1000 * x:.1f} mm"
+
+        print(
+            f"obstacle contacts {ob['obstacle_contacts']} (closest "
+            f"{mm(ob['min_obstacle_clearance'])}), intruder contacts {ob['intruder_contacts']} "
+            f"(closest {mm(ob['min_intruder_clearance'])})",
             file=out,
         )
     print(

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.failures import FailureDetector
 from planner.planner import Commands, Planner
 from planner.robot import RobotType
 from planner.show import Show
@@ -56,6 +57,8 @@ class PlannerNode:
     state_path: file where the show step survives a planner restart.
     pose_timeout: s (wall clock only): older poses stop every robot; None: never.
     step_timeout: (factor, pad) of the show runner's step timeout (planner.showrun).
+    arena_half: (2,) m, the arena's half extent (the paths around obstacles stay inside).
+    detect_failures: declare robots that are commanded but do not move failed (planner.failures).
     """
 
     def __init__(
@@ -72,11 +75,22 @@ class PlannerNode:
         state_path: str | Path | None = None,
         pose_timeout: float | None = None,
         step_timeout: tuple[float, float] = (4.0, 30.0),
+        arena_half: np.ndarray | None = None,
+        detect_failures: bool = False,
     ) -> None:
         self.node = node
         self.robot = robot
         self.ids = np.asarray(ids, np.int64)
-        self.planner = Planner(robot, seed=seed, ids=self.ids)
+        # the show's static obstacles (the arena's included) and, with detect_failures, the
+        # failure rule of docs/architecture.md section 13 (commanded, not moving)
+        self.planner = Planner(
+            robot,
+            seed=seed,
+            ids=self.ids,
+            obstacles=() if show is None else show.obstacle_polygons,
+            arena_half=arena_half,
+            failures=FailureDetector() if detect_failures else None,
+        )
         self.runner = ShowRunner(
             show,
             max_speed=robot.max_speed,
@@ -280,7 +294,9 @@ class PlannerNode:
             elif req.command == "load":
                 if self.load_show is None:
                     raise ValueError("this planner cannot load shows")
-                self._apply(self.runner.load(self.load_show(req.text), t), self.tick)
+                loaded = self.load_show(req.text)
+                self.planner.set_obstacles(loaded.obstacle_polygons)
+                self._apply(self.runner.load(loaded, t), self.tick)
         except ValueError as e:  # includes ConfigError: a bad show text
             ok = False
             message = str(e)

@@ -25,10 +25,19 @@ import numpy as np
 from planner.robot import RobotType
 from simrobots.camera import SimCamera
 from simrobots.firmware import FirmwareBank, StreamHost
+from simrobots.intruders import Intruders
 from simrobots.world import World
 from swarmstage.bus import AliveWatcher
 from swarmstage.lockstep import LockstepClock
-from swarmstage.messages import NO_STEP, ClockMsg, FrameMsg, GoalsMsg, PatternsMsg, PosesMsg
+from swarmstage.messages import (
+    NO_STEP,
+    ClockMsg,
+    FrameMsg,
+    GoalsMsg,
+    ObstaclesMsg,
+    PatternsMsg,
+    PosesMsg,
+)
 from swarmstage.node import Node
 from swarmstage.simulation import Events, SimOptions
 
@@ -132,6 +141,9 @@ class SimNode:
         node.subscribe(node.keys.patterns, PatternsMsg, self._on_patterns)
         node.advertise(node.keys.frame, drop_when_congested=False)
         node.advertise(node.keys.truth)
+        self.intruders = Intruders(options.intruders)
+        if len(self.intruders):
+            node.advertise(node.keys.obstacles)
 
     def _now(self) -> float:
         return self.world.time
@@ -162,6 +174,16 @@ class SimNode:
             PosesMsg(
                 tick, world.time, self.ids, world.poses, np.zeros(n), world.alive, np.ones(n, bool)
             ),
+        )
+
+    def publish_intruders(self) -> None:
+        """The intruders present now on the obstacles key, as a motion-capture system would
+        publish them (positions, velocities, radii; an empty message once they are gone)."""
+        if not len(self.intruders):
+            return
+        idx, pos, vel, rad = self.intruders.at(self.world.time)
+        self.node.publish(
+            self.node.keys.obstacles, ObstaclesMsg(self.world.time, idx, pos, vel, rad)
         )
 
     def _record_event(self, kind: str, t: float, robots: list[int]) -> None:
@@ -211,6 +233,7 @@ class SimNode:
             )
             tick = self.clock.tick
             self.publish_truth(tick)
+            self.publish_intruders()  # before the clock: the planner has them for this tick
             self.last_tick = tick
             if on_tick is not None:
                 on_tick(tick, t)

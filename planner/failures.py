@@ -1,0 +1,126 @@
+"""Robots that fail: commanded to move, not moving (docs/architecture.md section 13).
+
+The rule: a robot commanded |v| >= ``min_speed`` (0.02 m/s) for ``window`` (1 s) on end whose
+tracked position moved less than ``min_travel`` (0.01 m) over that time is *failed*. The
+planner then treats it as it treats a lost robot: it loses its goal, the goals are regenerated
+for the others and NH-ORCA avoids it as a static obstacle. A failed robot is *re-admitted* when
+it moves under command again: while failed it is commanded, now and then, to turn on the spot
+(``probe_rate`` rad/s for ``probe_time`` s every ``probe_every`` s: its disc does not move, so
+the probe cannot hit anyone), and one that turns by ``min_turn`` (0.1 rad) in a probe, or whose
+position leaves ``min_travel`` of where it failed, is controllable again.
+
+Pure and vectorised: one call of :meth:`FailureDetector.update` per control tick, (n,) arrays in
+the planner's robot order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+MIN_SPEED = 0.02  # m/s: a command that should move a robot
+WINDOW = 1.0  # s of such commands ...
+MIN_TRAVEL = 0.01  # m ... over which a working robot moves at least this far
+
+
+@dataclass(frozen=True)
+class FailureRule:
+    """The thresholds of the rule (module docstring): m/s, s, m, rad/s, s, s, rad."""
+
+    min_speed: float = MIN_SPEED
+    window: float = WINDOW
+    min_travel: float = MIN_TRAVEL
+    probe_rate: float = 1.0
+    probe_time: float = 1.0
+    probe_every: float = 4.0
+    min_turn: float = 0.1
+
+
+class FailureDetector:
+    """Per-robot state of the failure rule.
+
+    ``update(stamp, poses, tracked, v_commanded)`` is called at the start of a tick with the
+    poses (n, 3) of that tick, ``tracked`` (n,) bool (a pose is known now) and the forward
+    speeds (n,) m/s commanded on the previous tick; it returns ``failed`` (n,) bool. After the
+    tick's commands are made, :meth:`probe` gives the turn rates (n,) rad/s for failed robots.
+    ``detected`` lists (stamp, row) of every failure declared, ``readmitted`` every re-admission.
+    """
+
+    def __init__(self, rule: FailureRule | None = None) -> None:
+        self.rule = rule or FailureRule()
+        self.failed: np.ndarray | None = None
+        self.detected: list[tuple[float, int]] = []
+        self.readmitted: list[tuple[float, int]] = []
+
+    def _reset(self, n: int) -> None:
+        self.failed = np.zeros(n, bool)
+        self._since = np.full(n, np.nan)  # start of the current stretch of commands, s
+        self._anchor = np.zeros((n, 2))  # position where that stretch started, m
+        self._failed_at = np.zeros((n, 3))  # pose when declared failed
+        self._failed_stamp = np.zeros(n)  # s
+        self._probe_heading = np.zeros(n)  # heading at the start of the current probe, rad
+
+    def update(
+        self, stamp: float, poses: np.ndarray, tracked: np.ndarray, v_commanded: np.ndarray
+    ) -> np.ndarray:
+        rule = self.rule
+        poses = np.asarray(poses, np.float64).reshape(-1, 3)
+        n = poses.shape[0]
+        if self.failed is None or self.failed.shape[0] != n:
+            self._reset(n)
+        assert self.failed is not None
+        tracked = np.asarray(tracked, bool) & np.all(np.isfinite(poses), axis=1)
+        xy = np.where(np.isfinite(poses[:, :2]), poses[:, :2], 0.0)
+        commanded = (np.abs(np.asarray(v_commanded, np.float64)) >= rule.min_speed) & tracked
+        commanded &= ~self.failed
+        # a stretch of commands starts, or stops (not commanded, or not tracked: no evidence)
+        start = commanded & np.isnan(self._since)
+        self._since[start] = stamp
+        self._anchor[start] = xy[start]
+        self._since[~commanded & ~self.failed] = np.nan
+        moved = np.linalg.norm(xy - self._anchor, axis=1) >= rule.min_travel
+        restart = commanded & moved  # it moves: the window starts again from here
+        self._since[restart] = stamp
+        self._anchor[restart] = xy[restart]
+        stuck = commanded & (stamp - self._since >= rule.window - 1e-9)
+        for i in np.flatnonzero(stuck):
+            self.detected.append((float(stamp), int(i)))
+        self.failed |= stuck
+        self._failed_at[stuck] = poses[stuck]
+        self._failed_stamp[stuck] = stamp
+        self._probe_heading[stuck] = poses[stuck, 2]
+        self._since[stuck] = np.nan
+        # re-admission: turned during a probe, or moved away from where it failed
+        phase = self._phase(stamp)
+        heading = poses[:, 2]
+        turned = np.abs(_wrap(heading - self._probe_heading)) >= rule.min_turn
+        away = np.linalg.norm(xy - self._failed_at[:, :2], axis=1) >= rule.min_travel
+        probing = phase > 0.0
+        back = self.failed & tracked & ((turned & probing) | away)
+        for i in np.flatnonzero(back):
+            self.readmitted.append((float(stamp), int(i)))
+        self.failed &= ~back
+        # the heading a probe is measured from: the last one before it starts
+        resting = self.failed & tracked & ~probing
+        self._probe_heading[resting] = heading[resting]
+        return self.failed.copy()
+
+    def _phase(self, stamp: float) -> np.ndarray:
+        """(n,) s into the current probe of each failed robot (< 0: not probing now)."""
+        rule = self.rule
+        assert self.failed is not None
+        age = stamp - self._failed_stamp - rule.window  # rest a while before the first probe
+        cycle = np.mod(age, rule.probe_every)
+        out = np.where((age >= 0) & (cycle < rule.probe_time), cycle, -1.0)
+        return np.where(self.failed, out, -1.0)
+
+    def probe(self, stamp: float) -> np.ndarray:
+        """(n,) rad/s: the turn on the spot commanded to failed robots this tick (0 else)."""
+        if self.failed is None:
+            return np.zeros(0)
+        return np.where(self._phase(stamp) >= 0.0, self.rule.probe_rate, 0.0)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
