@@ -1,0 +1,99 @@
+"""The failure rule of docs/architecture.md section 13: commanded |v| >= 0.02 m/s for 1 s, moved
+< 0.01 m: failed (no goal, goals for the others, avoided as static); re-admitted when it turns
+under the probe's command."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.failures import FailureDetector
+from planner.patterns import rectangle
+from planner.planner import Planner
+
+
+def test_commanded_but_still_is_failed_after_one_second():
+    det = FailureDetector()
+    poses = np.zeros((3, 3))
+    poses[:, 0] = [0.0, 0.5, -0.5]
+    tracked = np.ones(3, bool)
+    v = np.array([0.05, 0.05, 0.01])  # robot 2: commanded too slowly to count
+    declared = None
+    for k in range(20):
+        t = 0.1 * k
+        poses[0, 0] = 0.0  # robot 0 never moves
+        poses[1, 0] = 0.5 + 0.05 * t  # robot 1 moves at 5 cm/s
+        poses[2, 0] = -0.5
+        failed = det.update(t, poses, tracked, v)
+        if failed[0] and declared is None:
+            declared = t
+        assert not failed[1] and not failed[2]
+    assert declared is not None and abs(declared - 1.0) < 1e-9
+    assert det.detected == [(declared, 0)]
+
+
+def test_slow_but_moving_and_untracked_robots_are_not_failed():
+    det = FailureDetector()
+    poses = np.zeros((2, 3))
+    for k in range(40):
+        t = 0.1 * k
+        poses[0, 0] = 0.011 * t  # 1.1 cm/s: moves 1.1 cm per second of commands
+        failed = det.update(t, poses, np.array([True, False]), np.array([0.03, 0.05]))
+        assert not failed.any(), k
+
+
+def test_failed_robot_is_readmitted_when_it_turns_under_the_probe():
+    det = FailureDetector()
+    poses = np.zeros((1, 3))
+    t = 0.0
+    while not det.update(t, poses, np.ones(1, bool), np.array([0.05]))[0]:
+        t += 0.1
+    failed_at = t
+    # dead: the probe turns it, nothing happens, it stays failed
+    for _ in range(60):
+        t += 0.1
+        assert det.update(t, poses, np.ones(1, bool), np.zeros(1))[0]
+    assert det.probe(t).shape == (1,)
+    # it works again: whenever the probe commands a turn, it turns
+    back = None
+    for _ in range(100):
+        w = det.probe(t)[0]
+        t += 0.1
+        poses[0, 2] += w * 0.1
+        if not det.update(t, poses, np.ones(1, bool), np.zeros(1))[0]:
+            back = t
+            break
+    assert back is not None and back - failed_at < 1.0 + 4.0 + 6.0 + 1e-9
+    assert det.readmitted == [(back, 0)]
+
+
+def test_planner_frees_a_dead_robots_goal_and_avoids_it(epuck):
+    planner = Planner(epuck, seed=0, failures=FailureDetector(), v_pref_perturbation=0.0)
+    planner.set_patterns([rectangle([0.4, 0.0], [0.3, 0.5], (255, 0, 0))])
+    poses = np.array([[-0.4, -0.2, 0.0], [-0.4, 0.0, 0.0], [-0.4, 0.2, 0.0]])
+    dt = epuck.control_period
+    freed = None
+    for k in range(40):
+        t = k * dt
+        cmds = planner.step(poses, t)
+        # robots 0 and 2 drive as commanded (a unicycle step); robot 1 is dead
+        for i in (0, 2):
+            th = poses[i, 2] + cmds.w[i] * dt
+            poses[i, 0] += cmds.v[i] * dt * np.cos(th)
+            poses[i, 1] += cmds.v[i] * dt * np.sin(th)
+            poses[i, 2] = th
+        if cmds.goal_index[1] < 0 and freed is None:
+            freed = t
+    assert freed is not None and freed <= 1.2 + 1e-9, freed
+    assert planner.failures.detected[0][1] == 1
+    assert cmds.v[1] == 0.0 and cmds.goal_index[1] == -1
+    # the others still have goals: the two regenerated for them
+    assert (cmds.goal_index[[0, 2]] >= 0).all() and planner.goals.positions.shape[0] == 2
+
+
+def test_planner_without_the_rule_keeps_commanding(epuck):
+    planner = Planner(epuck, seed=0, v_pref_perturbation=0.0)
+    planner.set_patterns([rectangle([0.4, 0.0], [0.3, 0.5], (255, 0, 0))])
+    poses = np.array([[-0.4, 0.0, 0.0]])
+    for k in range(30):
+        cmds = planner.step(poses, 0.1 * k)
+    assert cmds.goal_index[0] >= 0 and cmds.v[0] > 0.02

@@ -1,0 +1,94 @@
+"""Intruders (``--intruder T0:T1:X0,Y0:X1,Y1:R``), the referee's obstacle counts and the simulated
+camera's dark obstacles (docs/architecture.md section 13)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simrobots.intruders import Intruder, Intruders, ObstacleReferee
+from simrobots.world import World
+
+
+def test_parse_and_motion():
+    it = Intruder.parse("2:12:-0.5,0:0.5,0:0.1")
+    assert (it.t0, it.t1, it.start, it.end, it.radius) == (2.0, 12.0, (-0.5, 0.0), (0.5, 0.0), 0.1)
+    np.testing.assert_allclose(it.velocity, [0.1, 0.0])
+    many = Intruders([it, Intruder.parse("0:4:0,-0.6:0,0.6:0.05")])
+    idx, pos, vel, rad = many.at(3.0)
+    assert idx.tolist() == [0, 1]
+    np.testing.assert_allclose(pos, [[-0.4, 0.0], [0.0, 0.3]])
+    np.testing.assert_allclose(vel, [[0.1, 0.0], [0.0, 0.3]])
+    assert many.at(13.0)[0].size == 0
+    tr = many.trace(np.array([0.0, 3.0, 13.0]))
+    assert tr.shape == (3, 2, 3)
+    assert np.isnan(tr[0, 0]).all() and np.isnan(tr[2]).all()
+    np.testing.assert_allclose(tr[1, 0], [-0.4, 0.0, 0.1])
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("1:2:0,0:1,1", "5 fields"),
+        ("1:2:0,0:1,1:x", "must be a number"),
+        ("1:2:0:1,1:0.1", "two numbers each"),
+        ("3:2:0,0:1,1:0.1", "T0 < T1"),
+        ("1:2:0,0:1,1:0", "R > 0"),
+        ("-1:2:0,0:1,1:0.1", "0 <= T0"),
+    ],
+)
+def test_parse_errors(text, problem):
+    with pytest.raises(ValueError, match=problem):
+        Intruder.parse(text)
+
+
+def test_cli_refuses_a_bad_intruder(capsys):
+    from swarmstage.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["sim", "--intruder", "1:2:0,0:1,1"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--intruder" in err and "T0:T1:X0,Y0:X1,Y1:R" in err and "5 fields" in err
+
+
+def test_referee_counts_robots_touching_obstacles_and_intruders(epuck):
+    box = np.array([[0.2, -0.1], [0.4, -0.1], [0.4, 0.1], [0.2, 0.1]])
+    crossing = Intruders([Intruder(0.0, 2.0, (-0.2, -0.5), (-0.2, 0.5), 0.05)])
+    world = World(epuck, np.array([[0.0, 0.0, 0.0], [-0.2, 0.0, 0.0]]))
+    ref = ObstacleReferee([box], crossing)
+    world.watch_obstacles(ref)
+    world.set_command(np.array([0.1, 0.0]), np.zeros(2))  # robot 0 drives into the box
+    world.advance(2.0)
+    assert ref.obstacle_contacts == 1  # one new touching pair, however long it lasts
+    assert ref.min_obstacle_clearance < 0
+    assert ref.intruder_contacts == 1  # the intruder walks over robot 1
+    assert ref.min_intruder_clearance < -0.05
+
+
+def test_camera_draws_obstacles_and_intruders_dark_hiding_leds(epuck):
+    from simrobots.camera import SimCamera
+    from swarmstage.config import load_arena
+    from swarmstage.stack import fleet_for
+    from tracker.camera_model import CameraModel
+
+    arena = load_arena()
+    fleet = fleet_for(2)
+    cam = SimCamera.from_config(arena.camera, fleet, seed=0, background=40.0, noise_sigma=0.0)
+    poses = np.array([[-0.4, 0.0, 0.0], [0.4, 0.0, 0.0]])
+    before = cam.render(poses, 0.0).astype(int)
+    box = np.array([[-0.1, -0.1], [0.1, -0.1], [0.1, 0.1], [-0.1, 0.1]])
+    cam.set_scene([box], Intruders([Intruder(0.0, 10.0, (0.4, 0.0), (0.4, 0.0), 0.08)]))
+    after = cam.render(poses, 0.0).astype(int)
+    model = CameraModel(arena.camera)
+    u, v = (
+        np.rint(model.arena_to_pixels(np.array([[0.0, 0.0], [0.4, 0.0], [-0.4, 0.0]])))
+        .astype(int)
+        .T
+    )
+    assert before[v[0], u[0]] == 40 and after[v[0], u[0]] == 0  # the pillar is dark
+    # the intruder stands on robot 1: its LEDs are gone, robot 0's are not
+    near1 = (slice(v[1] - 30, v[1] + 30), slice(u[1] - 30, u[1] + 30))
+    near0 = (slice(v[2] - 30, v[2] + 30), slice(u[2] - 30, u[2] + 30))
+    assert before[near1].max() > 200 and after[near1].max() == 0
+    assert after[near0].max() > 200
