@@ -64,9 +64,10 @@ class Planner:
         v_pref_perturbation: m/s, the largest random perturbation of v_pref that breaks the
             livelock of exactly symmetric situations (planner.control.perturb_preferred;
             seeded by ``seed``, so a run is deterministic); 0 switches it off.
-        arena_half: (2,) m, the arena's half extent: with obstacles, v_pref follows the
+        arena_half: (2,) m, the arena's half extent: given, with obstacles, v_pref follows the
             shortest path around them inflated by radius + eps_max (planner.pathing) through
-            waypoints inside the arena; None: a box 1 m beyond the obstacles.
+            waypoints inside the arena (both simulated loops and the planner node give it);
+            None: v_pref is eq. 5's straight line, the obstacles only in NH-ORCA.
         failures: detect failed robots from their motion (planner.failures, the rule of
             docs/architecture.md section 13); None: only robots told inactive are.
     """
@@ -297,11 +298,8 @@ def _paths_for(
     obstacles: ObstacleSet, robot: RobotType, arena_half: np.ndarray | Sequence[float] | None
 ) -> Paths | None:
     """The visibility graph of the static obstacles (None without any)."""
-    if len(obstacles) == 0:
+    if len(obstacles) == 0 or arena_half is None:
         return None
-    if arena_half is None:
-        reach = max(float(np.abs(p).max()) for p in obstacles.polygons) + 1.0
-        arena_half = (reach, reach)
     return Paths.build(
         obstacles.polygons,
         clearance=robot.radius + robot.max_tracking_error,

@@ -343,7 +343,8 @@ class Stack:
             pose_timeout=None if self.lockstep else self.pose_timeout,
             step_timeout=self.step_timeout,
             arena_half=self.arena.arena.half_extent,
-            detect_failures=True,
+            # the failure rule needs poses that follow the commands: not a recorded camera
+            detect_failures=self.lab is None or self.lab.live,
         )
 
     def radio_node(self, node: Node, port: str | None = None):

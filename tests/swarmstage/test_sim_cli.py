@@ -42,7 +42,10 @@ def test_sim_ideal_writes_trace_summary_plot_record(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "contacts 0, wheel-limit breaches 0" in printed and "completed" in printed
     trace = np.load(out["npz"])
-    assert set(trace.files) == {"t", "pose", "goal", "cmd", "step", "alive", "id", "radius"}
+    assert set(trace.files) == {"t", "pose", "goal", "cmd", "step", "alive", "id", "radius"} | {
+        "obstacles",  # section 13: the static obstacles and intruders of the run
+        "intruder",
+    }
     T = trace["t"].shape[0]
     assert trace["pose"].shape == (T, 4, 3) and trace["id"].tolist() == [1, 2, 3, 4]
     summary = json.loads(out["json"].read_text())
@@ -80,8 +83,10 @@ def test_sim_rejects_bad_arguments(capsys):
     with pytest.raises(SystemExit):
         main(["sim", "--perturb", "5:1.5"])
     assert "0 < FRACTION <= 1" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="--fail needs --loop ideal"):
-        main(["sim", "--fail", "3:2"])
+    # --fail works in both loops now (docs/architecture.md section 13): only bad text is refused
+    with pytest.raises(SystemExit):
+        main(["sim", "--fail", "3"])
+    assert "expected T:ID[,ID...]" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="no robot with id 11"):
         main(["sim", "--loop", "ideal", "--fail", "3:11", "--duration", "1"])
 
