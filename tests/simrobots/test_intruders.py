@@ -92,3 +92,41 @@ def test_camera_draws_obstacles_and_intruders_dark_hiding_leds(epuck):
     near0 = (slice(v[2] - 30, v[2] + 30), slice(u[2] - 30, u[2] + 30))
     assert before[near1].max() > 200 and after[near1].max() == 0
     assert after[near0].max() > 200
+
+
+def test_simulator_publishes_intruders_on_the_obstacles_key():
+    """SimNode.publish_intruders on a real loopback session: SSOB with the intruders present
+    at the world's time, positions and velocities as a motion-capture system reports them."""
+    import time
+    from types import SimpleNamespace
+
+    from swarmstage.bus import keys, loopback_endpoint, open_session
+    from swarmstage.config import load_bus
+    from swarmstage.messages import ObstaclesMsg
+    from swarmstage.node import Node
+    from swarmstage.nodes.sim_node import SimNode
+
+    walkers = Intruders(
+        [Intruder.parse("2:12:-0.5,0:0.5,0:0.1"), Intruder.parse("5:6:0,0:0,1:0.2")]
+    )
+    with open_session(load_bus(), "listen", loopback_endpoint()) as session:
+        k = keys("unit")
+        sim = Node("sim", session, k)
+        listener = Node("planner", session, k)
+        got: list[ObstaclesMsg] = []
+        listener.subscribe(k.obstacles, ObstaclesMsg, got.append)
+        sim.advertise(k.obstacles)
+        # the simulator's side of it: its node, its intruders, the world's clock
+        side = SimpleNamespace(node=sim, intruders=walkers, world=SimpleNamespace(time=3.0))
+        deadline = time.monotonic() + 10.0
+        while not got and time.monotonic() < deadline:
+            SimNode.publish_intruders(side)
+            listener.spin_once(0.05)
+        sim.close()
+        listener.close()
+    assert got, "no SSOB message arrived"
+    msg = got[0]
+    assert msg.stamp == 3.0 and msg.ids.tolist() == [0]  # the second is not there yet
+    np.testing.assert_allclose(msg.positions, [[-0.4, 0.0]], atol=1e-6)
+    np.testing.assert_allclose(msg.velocities, [[0.1, 0.0]], atol=1e-6)
+    np.testing.assert_allclose(msg.radii, [0.1], atol=1e-6)
