@@ -229,8 +229,9 @@ class Planner:
         holonomic[~active] = 0.0
         if self.failures is not None:
             self._last_v = v.copy()
-            probe = self.failures.probe(stamp)  # failed robots turn on the spot now and then
-            w = np.where(probe != 0.0, probe, w)
+            if not self.stopped:  # failed robots turn on the spot now and then (re-admission)
+                probe = self.failures.probe(stamp)
+                w = np.where(probe != 0.0, probe, w)
         self.velocities = holonomic.copy()
         distance = np.full(n, np.nan)
         distance[has_goal] = np.linalg.norm(goal_pos[has_goal] - positions[has_goal], axis=1)
