@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.failures import FailureDetector
 from planner.planner import Commands, Planner
 from planner.robot import RobotType
 from planner.show import Show
@@ -70,6 +71,8 @@ class PlannerNode:
     stale_after: s, the longest a robot's pose may go without a detection before the robot
         is stopped (module docstring).
     obstacle_max_age: s, an obstacles message older than this at a tick is not used.
+    arena_half: (2,) m, the arena's half extent (the paths around obstacles stay inside).
+    detect_failures: declare robots that are commanded but do not move failed (planner.failures).
     """
 
     def __init__(
@@ -88,13 +91,24 @@ class PlannerNode:
         step_timeout: tuple[float, float] = (4.0, 30.0),
         stale_after: float = 0.25,
         obstacle_max_age: float = 0.5,
+        arena_half: np.ndarray | None = None,
+        detect_failures: bool = False,
     ) -> None:
         if not stale_after >= 0 or not obstacle_max_age >= 0:
             raise ValueError("stale_after and obstacle_max_age must be >= 0 s")
         self.node = node
         self.robot = robot
         self.ids = np.asarray(ids, np.int64)
-        self.planner = Planner(robot, seed=seed, ids=self.ids)
+        # the show's static obstacles (the arena's included) and, with detect_failures, the
+        # failure rule of docs/architecture.md section 13 (commanded, not moving)
+        self.planner = Planner(
+            robot,
+            seed=seed,
+            ids=self.ids,
+            obstacles=() if show is None else show.obstacle_polygons,
+            arena_half=arena_half,
+            failures=FailureDetector() if detect_failures else None,
+        )
         self.runner = ShowRunner(
             show,
             max_speed=robot.max_speed,
@@ -351,7 +365,9 @@ class PlannerNode:
             elif req.command == "load":
                 if self.load_show is None:
                     raise ValueError("this planner cannot load shows")
-                self._apply(self.runner.load(self.load_show(req.text), t), self.tick)
+                loaded = self.load_show(req.text)
+                self.planner.set_obstacles(loaded.obstacle_polygons)
+                self._apply(self.runner.load(loaded, t), self.tick)
         except ValueError as e:  # includes ConfigError: a bad show text
             ok = False
             message = str(e)
