@@ -69,3 +69,16 @@ def perturb_preferred(
     speed = np.hypot(pref[:, 0], pref[:, 1])
     size = magnitude * draws[:, 1] * np.minimum(1.0, speed / vp)
     return pref + size[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+
+
+def feed_forward(preferred: np.ndarray, goal_velocity: np.ndarray, *, vmax: float) -> np.ndarray:
+    """v_pref = v_goal + eq. 5, clipped to vmax: a moving goal's velocity fed forward
+    (docs/architecture.md section 12; eq. 5 alone lags a goal moving at v by |v| Ka / Vp).
+
+    preferred (n, 2) m/s (eq. 5), goal_velocity (n, 2) m/s, vmax m/s. Returns (n, 2) m/s.
+    """
+    out = np.asarray(preferred, dtype=np.float64) + np.asarray(goal_velocity, dtype=np.float64)
+    speed = np.hypot(out[:, 0], out[:, 1])
+    over = speed > vmax
+    out[over] *= (vmax / speed[over])[:, None]
+    return out

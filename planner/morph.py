@@ -167,17 +167,44 @@ def warm_lloyd(
     seed: int = 0,
     min_spacing: float = 0.0,
 ) -> np.ndarray:
-    """(count, 2) m goals for one frame, to be started from ``initial`` (count, 2) m, the
-    previous frame's goals (None for the first frame).
+    """(count, 2) m goals for one frame: weighted Lloyd iterations on the frame's density (the
+    quadrature of planner.goals: 1 inside, a Gaussian fall-off outside) started from
+    ``initial`` (count, 2) m, the previous frame's goals, so that each goal stays in its part of
+    the drawing by construction (plain Lloyd steps, not over-relaxed, which would shuffle
+    them). Goals left outside are snapped inside as planner.goals does. Without ``initial``
+    (the first frame) the goals are generated cold (planner.goals.generate_goals).
 
-    TODO(issue 11, second round): make this a weighted Lloyd iteration on the frame's density
-    started from ``initial`` (planner.goals' quadrature and Lloyd step, a few iterations, spread
-    over the ticks of the frame interval or computed ahead) so that each goal keeps its part of
-    the drawing by construction. For now it generates the frame's goals cold with
-    planner.goals.generate_goals and :func:`frame_goals` restores the correspondence by optimal
-    assignment.
+    CapacityError when ``min_spacing`` > 0 m and two goals end closer than it.
     """
-    return generate_goals([pattern], count, seed=seed, min_spacing=min_spacing).positions
+    if initial is None:
+        return generate_goals([pattern], count, seed=seed, min_spacing=min_spacing).positions
+    from planner import goals as G
+
+    start = np.asarray(initial, dtype=np.float64).reshape(-1, 2)
+    if start.shape[0] != count:
+        raise ValueError(f"initial has {start.shape[0]} goals, expected {count}")
+    if count == 0:
+        return start.copy()
+    geom = pattern.geometry
+    area = geom.area
+    s = math.sqrt(area / (G.HEX * count))
+    per_goal = G._POINTS_PER_GOAL_FEW if count <= G._FEW else G._POINTS_PER_GOAL
+    h = math.sqrt(area / max(per_goal * count, G._MIN_POINTS))
+    sigma = G._SIGMA * s
+    pts, weight = G._quadrature(geom, h, sigma, 3.0 * sigma)
+    gen = G._iterate(start, pts, weight, WARM_ITERATIONS, G._TOLERANCE * s)
+    gen = G._snap_inside(pattern, gen, 0.02 * s)
+    if min_spacing > 0 and count > 1:
+        pair = G._closest_pair(gen)
+        if pair is not None and pair[2] < min_spacing - 1e-12:
+            raise CapacityError(
+                f"{count} goals in this frame come {pair[2]:.3f} m apart, below the minimum "
+                f"goal spacing {min_spacing:.3f} m"
+            )
+    return gen
+
+
+WARM_ITERATIONS = 40  # Lloyd steps per frame from the previous frame's goals
 
 
 def match(previous: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -325,14 +352,19 @@ def frame_goals(
     seed: int = 0,
     min_spacing: float = 0.0,
     lloyd: LloydHook = warm_lloyd,
+    first: np.ndarray | None = None,
 ) -> FrameGoals:
     """Goals for n robots on every frame of the sequence, slot-continuous (module docstring).
     ``lloyd`` is the per-frame goal hook (default :func:`warm_lloyd`); CapacityError from it is
-    re-raised as MorphError naming the frame."""
+    re-raised as MorphError naming the frame. ``first`` (n, 2) m: frame 0's goals as given
+    (the planner's goals of the step's formation), in their order."""
     m = len(sequence)
     out = np.empty((m, n, 2), dtype=np.float64)
     previous: np.ndarray | None = None
     for k, pattern in enumerate(sequence.patterns):
+        if k == 0 and first is not None:
+            previous = out[0] = np.asarray(first, dtype=np.float64).reshape(n, 2)
+            continue
         try:
             goals = np.asarray(lloyd(pattern, n, previous, seed, min_spacing), dtype=np.float64)
         except (CapacityError, PatternError) as e:

@@ -8,19 +8,28 @@ use).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from planner.assign import WarmAssignment
-from planner.control import V_PREF_PERTURBATION, check_gain, perturb_preferred, preferred_velocity
+from planner.control import (
+    V_PREF_PERTURBATION,
+    check_gain,
+    feed_forward,
+    perturb_preferred,
+    preferred_velocity,
+)
 from planner.goals import Goals, generate_goals
 from planner.nhorca import nh_orca, warm_up
 from planner.obstacles import MovingObstacles, ObstacleSet, as_obstacle_set
 from planner.patterns import Pattern
 from planner.robot import RobotType
 from planner.showrun import CONVERGED_DISTANCE
+
+# (goals at rest, stamp s) -> (positions (m, 2) m, velocities (m, 2) m/s) or None
+GoalMotion = Callable[[Goals, float], "tuple[np.ndarray, np.ndarray] | None"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +92,7 @@ class Planner:
         self.ids = None if ids is None else np.asarray(ids, dtype=np.int64)
         self.patterns: tuple[Pattern, ...] = ()
         self.goals: Goals | None = None
+        self.goal_positions: np.ndarray | None = None  # (m, 2) the goals this tick (moved)
         self.active: np.ndarray | None = None  # (n,) bool: robots the planner controls
         self.velocities: np.ndarray | None = None  # (n, 2) last holonomic velocities
         self.assignment: np.ndarray | None = None  # (n,) goal per robot, -1 none
@@ -98,6 +108,7 @@ class Planner:
         if self.assignment is not None:
             self.assignment[:] = -1  # a new step's first assignment is not a re-assignment
         self.goals = None
+        self.goal_positions = None
         self._goals_for = None
         self.stopped = False
 
@@ -113,6 +124,7 @@ class Planner:
         active: np.ndarray | None = None,
         moving: MovingObstacles | tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         obstacles: ObstacleSet | Sequence[np.ndarray] | None = None,
+        goal_motion: GoalMotion | None = None,
     ) -> Commands:
         """One control tick.
 
@@ -124,6 +136,9 @@ class Planner:
             moving: discs that do not react (people, carts, unidentified robots): positions
                 (k, 2) m, velocities (k, 2) m/s, radii (k,) m; every robot avoids them alone.
             obstacles: static obstacles for this tick instead of the planner's own.
+            goal_motion: for a dynamic step, (goals at rest, stamp) -> (positions (m, 2) m,
+                velocities (m, 2) m/s) of the goals now, or None (planner.showrun.ShowRunner.
+                goal_motion): assignment runs on the moved goals, their velocity is fed forward.
         """
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         n = poses.shape[0]
@@ -141,13 +156,19 @@ class Planner:
         goal_pos = np.full((n, 2), np.nan)
         goal_index = np.full(n, -1, dtype=np.int64)
         leds = np.zeros((n, 3, 3, 3), dtype=np.uint8)
+        goal_vel: np.ndarray | None = None
         if self.patterns and not self.stopped and active.any():
             self._ensure_goals(positions, active)
             assert self.goals is not None
             act = np.flatnonzero(active)
-            sel = self.assigner.solve(positions[act], self.goals.positions)
+            moved = None if goal_motion is None else goal_motion(self.goals, stamp)
+            self.goal_positions = self.goals.positions if moved is None else moved[0]
+            sel = self.assigner.solve(positions[act], self.goal_positions)
             goal_index[act] = sel
-            goal_pos[act] = self.goals.positions[sel]
+            goal_pos[act] = self.goal_positions[sel]
+            if moved is not None:
+                goal_vel = np.zeros((n, 2))
+                goal_vel[act] = moved[1][sel]
             leds[act] = self.goals.colors[sel][:, None, None, :]
             prev = self.assignment
             self.reassignments += int(np.count_nonzero((prev[act] >= 0) & (prev[act] != sel)))
@@ -162,6 +183,10 @@ class Planner:
                 vp=self.robot.preferred_speed,
                 ka=self.robot.slowdown_distance,
             )
+            if goal_vel is not None:  # moving goals (docs/architecture.md section 12)
+                preferred[has_goal] = feed_forward(
+                    preferred[has_goal], goal_vel[has_goal], vmax=self.robot.linear_speed_limit
+                )
         # Robots with no pose at all (never seen) cannot be avoided where they are unknown;
         # the rest, controlled or not, go into NH-ORCA, the uncontrolled ones as static.
         known = np.all(np.isfinite(poses), axis=1)

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
 from shapely.geometry import box
 
+from planner.animation import Animation, Key
+from planner.morph import FrameSequence
 from planner.patterns import Pattern, PatternError
+
+# the motion of one pattern of a step (docs/architecture.md section 12): keyframes, a frame
+# sequence (the step's pattern is then its frame 0), or None (static)
+Motion = Animation | FrameSequence | None
 
 
 @dataclass(frozen=True)
@@ -23,9 +29,29 @@ class Step:
     name: str
     hold: float
     patterns: tuple[Pattern, ...]
+    # dynamic steps (docs/architecture.md section 12): one motion per pattern (empty: static),
+    # the animation length s, whether the keys repeat, and for each pattern the index of the
+    # show file's [[step.pattern]] it came from (a colour image gives several patterns)
+    motions: tuple[Motion, ...] = ()
+    duration: float = 0.0
+    loop: bool = False
+    origin: tuple[int, ...] = ()
+
+    @property
+    def dynamic(self) -> bool:
+        """The step animates (some pattern has keys or frames)."""
+        return any(m is not None for m in self.motions)
+
+    def source_index(self, pattern: int) -> int:
+        """The show file's pattern index of pattern ``pattern`` (for error messages)."""
+        return self.origin[pattern] if pattern < len(self.origin) else pattern
 
     def scaled(self, factor: float) -> Step:
-        return Step(self.name, self.hold, tuple(p.scaled(factor) for p in self.patterns))
+        return replace(
+            self,
+            patterns=tuple(p.scaled(factor) for p in self.patterns),
+            motions=tuple(scale_motion(m, factor) for m in self.motions),
+        )
 
 
 @dataclass(frozen=True)
@@ -43,6 +69,21 @@ class Show:
         """Every pattern scaled by ``factor`` about the arena origin."""
         steps = tuple(s.scaled(factor) for s in self.steps)
         return Show(self.name, self.robots, steps, self.bands)
+
+
+def scale_motion(motion: Motion, factor: float) -> Motion:
+    """A pattern's motion for the pattern scaled by ``factor`` about the arena origin: key
+    translations and the pivot scale with it, a frame sequence's frames too."""
+    if motion is None or factor == 1.0:
+        return motion
+    if isinstance(motion, FrameSequence):
+        return replace(motion, patterns=tuple(p.scaled(factor) for p in motion.patterns))
+    keys = tuple(
+        Key(k.t, (k.translate[0] * factor, k.translate[1] * factor), k.rotate, k.scale)
+        for k in motion.keys
+    )
+    pivot = (motion.pivot[0] * factor, motion.pivot[1] * factor)
+    return Animation(keys, pivot, motion.duration, motion.loop)
 
 
 def validate_step(step: Step, arena_half_extent: np.ndarray) -> None:

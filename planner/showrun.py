@@ -10,14 +10,24 @@ A step's timeout lives here, and only here: a step that has not moved on after
 at the step's first tick with goals (docs/architecture.md section 10), is recorded in
 ``timed_out`` and the show moves on with reason "timeout". Pure logic on the planner's
 Commands: the same runner serves the ideal loop, the planner node on the bus and the lab PC.
+
+A dynamic step (docs/architecture.md section 12) first forms its a = 0 formation like a static
+step; at its first convergence the animation clock starts (``anim_start``) and runs a = 0 ..
+duration with the goals moving every tick (:meth:`ShowRunner.goal_motion`, which the planner
+calls on its goals each tick); convergence is not asked for meanwhile. When a reaches the
+duration (``anim_end``) the final formation is held like a static step's: ``hold`` s once
+every robot is within CONVERGED_DISTANCE. The timeout grows by the duration.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from planner.goals import Goals
+from planner.motion import StepMotion
 from planner.show import Show
 
 CONVERGED_DISTANCE = 0.01  # m: a robot this close has arrived (docs/architecture.md section 10)
@@ -65,13 +75,55 @@ class ShowRunner:
         self.step_started: float | None = None
         self.bound: float | None = None  # s, the current step's bound (None: no goals yet)
         self.timed_out: list[int] = []  # the steps that timed out, in order
+        self.motion: StepMotion | None = None  # the current step's goal motion (dynamic steps)
+        self.anim_start: float | None = None  # s: when the animation clock started
+        self.anim_end: float | None = None  # s: when it reached the step's duration
 
     @property
     def timeout(self) -> float | None:
         """s after its start at which the current step times out (None: not known yet)."""
         if self.bound is None or self.max_speed is None:
             return None
-        return self.timeout_factor * self.bound + self.timeout_pad
+        extra = self.motion.step.duration if self.motion is not None else 0.0
+        return self.timeout_factor * self.bound + self.timeout_pad + extra
+
+    # ----------------------------------------------------------------------------- animation
+    @property
+    def animating(self) -> bool:
+        """The animation clock of the current step runs."""
+        return (
+            self.motion is not None
+            and self.anim_start is not None
+            and self.anim_end is None
+            and self.state in ("moving", "holding")
+        )
+
+    def anim_time(self, t: float) -> float:
+        """The animation time a (s) at time t while the clock runs, NaN otherwise (the trace's
+        ``anim``)."""
+        if not self.animating:
+            return math.nan
+        assert self.motion is not None and self.anim_start is not None
+        return min(max(t - self.anim_start, 0.0), self.motion.step.duration)
+
+    def motion_time(self, t: float) -> float:
+        """The animation time the goals are shown at: 0 while forming, then a, then the
+        duration (the final formation)."""
+        if self.motion is None or self.anim_start is None:
+            return 0.0
+        if self.anim_end is not None:
+            return self.motion.step.duration
+        return min(max(t - self.anim_start, 0.0), self.motion.step.duration)
+
+    def goal_motion(self, goals: Goals, t: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """(positions (m, 2) m, velocities (m, 2) m/s) of the planner's rest goals at time t,
+        or None when the step does not animate (the planner keeps its goals)."""
+        if self.motion is None or self.state not in ("moving", "holding"):
+            return None
+        positions, velocities = self.motion.at(goals, self.motion_time(t))
+        if not self.animating:
+            velocities[:] = 0.0  # forming or holding: the goals stand still
+        return positions, velocities
 
     @property
     def step_name(self) -> str:
@@ -115,12 +167,16 @@ class ShowRunner:
         self.first_converged = None
         self.bound = None
         if step >= len(self.show.steps):
+            self.motion = None
             self.state = "finished"
             # a last step that timed out ends the show with that reason
             return StepChange(-1, "timeout" if reason == "timeout" else "finished")
         self.step = step
         self.state = "moving"
         self.step_started = t
+        self.anim_start = self.anim_end = None
+        current = self.show.steps[step]
+        self.motion = StepMotion(current) if current.dynamic else None
         return StepChange(step, reason)
 
     # ----------------------------------------------------------------------------- progress
@@ -135,6 +191,10 @@ class ShowRunner:
             return None
         if self.bound is None and self.max_speed is not None:
             self.bound = float(d.max() / self.max_speed)
+        if self.motion is not None and self.anim_end is None:
+            change = self._update_animation(t, d)
+            if change is not None or self.anim_end is None:
+                return change
         if self.converged_since is None:
             if np.all(d < CONVERGED_DISTANCE):
                 self.converged_since = t
@@ -147,6 +207,29 @@ class ShowRunner:
         hold = self.show.steps[self.step].hold
         if self.converged_since is not None and t - self.converged_since >= hold - 1e-9:
             return self._goto(self.step + 1, t, "converged")
+        timeout = self.timeout
+        if (
+            timeout is not None
+            and self.step_started is not None
+            and t - self.step_started > timeout
+        ):
+            self.timed_out.append(self.step)
+            return self._goto(self.step + 1, t, "timeout")
+        return None
+
+    def _update_animation(self, t: float, d: np.ndarray) -> StepChange | None:
+        """A dynamic step before its final hold: form, then run the animation clock."""
+        assert self.motion is not None
+        if self.anim_start is None:
+            if np.all(d < CONVERGED_DISTANCE):
+                self.anim_start = t  # the a = 0 formation stands: the clock starts
+                if self.first_converged is None:
+                    self.first_converged = t
+        elif t - self.anim_start >= self.motion.step.duration - 1e-9:
+            self.anim_end = t  # the final formation: held from here like a static step
+            self.state = "moving"
+            self.converged_since = None
+            return None
         timeout = self.timeout
         if (
             timeout is not None

@@ -17,7 +17,14 @@ import numpy as np
 from planner.planner import Planner
 from planner.robot import RobotType
 from planner.showrun import ShowRunner
-from swarmstage.measure import Meter, Referee, RunResult, TraceRecorder, build_result
+from swarmstage.measure import (
+    Meter,
+    Referee,
+    RunResult,
+    TraceRecorder,
+    animation_figures,
+    build_result,
+)
 from swarmstage.progress import Progress
 from swarmstage.shows import LoadedShow
 from swarmstage.simulation import Events, SimOptions, make_world
@@ -52,15 +59,18 @@ def run_ideal(
     runner.start(world.time)
     planner.set_patterns(runner.patterns())
     tick = 0
+    names: dict[int, str] = {}
     while runner.state != "finished":
         t = world.time
         if options.duration is not None and t >= options.duration - 1e-9:
             break
         events.apply(t, world, show.arena.half_extent, rng, robot, active, meter.event)
-        cmds = planner.step(world.poses, t, active=active)
+        cmds = planner.step(world.poses, t, active=active, goal_motion=runner.goal_motion)
         step = runner.step
+        names[step] = runner.step_name
         meter.tick(t, world.positions, cmds.goal, step, runner.step_name, cmds.v, cmds.w)
-        trace.add(t, world.poses, cmds.goal, cmds.v, cmds.w, step, world.alive)
+        anim = runner.anim_time(t)
+        trace.add(t, world.poses, cmds.goal, cmds.v, cmds.w, step, world.alive, anim=anim)
         world.set_command(cmds.v, cmds.w)
         change = runner.update(t, cmds.distance, cmds.goal_index >= 0)
         if change is not None:
@@ -77,12 +87,16 @@ def run_ideal(
                 time.sleep(lag)
     meter.close()
     ref = world.referee
+    extra = {"loop": "ideal", "reassignments": planner.reassignments, "ticks": tick}
+    animated = animation_figures(trace.arrays(), names, robot.min_goal_spacing)
+    if animated:
+        extra["animated"] = animated
     return build_result(
         meter,
         trace,
         sim_time=world.time,
         wall_time=time.monotonic() - wall0,
         finished=runner.state == "finished",
-        extra={"loop": "ideal", "reassignments": planner.reassignments, "ticks": tick},
+        extra=extra,
         referee=Referee(ref.contacts, ref.wheel_limit_breaches, float(ref.min_separation)),
     )

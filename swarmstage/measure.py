@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import pdist
 
 from planner.robot import RobotType
 from planner.showrun import CONVERGED_DISTANCE
@@ -266,9 +267,11 @@ class TraceRecorder:
         self.ids = np.asarray(ids, np.int64)
         self.radius = np.asarray(radius, np.float64)
         self.rows: dict[str, list] = {k: [] for k in ("t", "pose", "goal", "cmd", "step", "alive")}
+        self.rows["anim"] = []  # the step's animation time, s, NaN outside (section 12)
 
-    def add(self, t, pose, goal, v, w, step, alive) -> None:
+    def add(self, t, pose, goal, v, w, step, alive, anim: float = math.nan) -> None:
         r = self.rows
+        r["anim"].append(float(anim))
         r["t"].append(float(t))
         r["pose"].append(np.array(pose, np.float64))
         r["goal"].append(np.array(goal, np.float64))
@@ -286,6 +289,7 @@ class TraceRecorder:
             "cmd": np.asarray(r["cmd"], np.float64).reshape(-1, n, 2),
             "step": np.asarray(r["step"], np.int64),
             "alive": np.asarray(r["alive"], bool).reshape(-1, n),
+            "anim": np.asarray(r["anim"], np.float64),
             "id": self.ids.copy(),
             "radius": self.radius.copy(),
         }
@@ -380,3 +384,62 @@ def build_result(
         extra=extra,
         **safety,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# animated steps (docs/architecture.md section 12)
+
+TRACKING_SETTLE = 0.5  # s of animation time before tracking errors count
+
+
+def animation_figures(
+    trace: dict[str, np.ndarray], names: dict[int, str], min_goal_spacing: float
+) -> list[dict[str, Any]]:
+    """Per animated step of a trace (ticks where ``anim`` is finite): tracking error |p - g|
+    (RMS over robots and ticks, and max, m) while anim >= TRACKING_SETTLE s; goal changes per
+    robot while animating (a robot's goal moving more than half the minimum goal spacing in one
+    tick: goals of a step are at least that far apart, and move far less per tick); contacts
+    (robot pairs touching at a tick, counted once per touch) and the minimum separation
+    (centre distance minus both radii, m) at the ticks of the animation."""
+    anim = np.asarray(trace.get("anim", np.zeros(0)), np.float64)
+    if anim.size == 0:
+        return []
+    out = []
+    steps = np.asarray(trace["step"])
+    pose, goal, radius = trace["pose"], trace["goal"], trace["radius"]
+    t = trace["t"]
+    for step in np.unique(steps[np.isfinite(anim)]):
+        rows = np.flatnonzero((steps == step) & np.isfinite(anim))
+        late = rows[anim[rows] >= TRACKING_SETTLE - 1e-9]
+        err = np.linalg.norm(pose[late, :, :2] - goal[late], axis=2)
+        err = err[np.isfinite(err)]
+        jumps = np.linalg.norm(np.diff(goal[rows], axis=0), axis=2)
+        changes = np.nansum(jumps > 0.5 * min_goal_spacing, axis=0)
+        # per tick (a post-run figure, not a hot path): pairs touching, counted when they start
+        iu = np.triu_indices(pose.shape[1], k=1)
+        reach = (radius[:, None] + radius[None, :])[iu]
+        touching = np.zeros(len(reach), bool)
+        starts, closest = 0, math.inf
+        for r in rows:
+            gap = np.nan_to_num(pdist(pose[r, :, :2]) - reach, nan=math.inf)
+            now = gap < 0
+            starts += int(np.count_nonzero(now & ~touching))
+            touching = now
+            if gap.size:
+                closest = min(closest, float(gap.min()))
+        seconds = float(anim[rows].max() - anim[rows].min()) if rows.size else 0.0
+        out.append(
+            {
+                "step": int(step),
+                "name": names.get(int(step), ""),
+                "anim_time": seconds,
+                "tracking_rms": float(np.sqrt(np.mean(err**2))) if err.size else None,
+                "tracking_max": float(err.max()) if err.size else None,
+                "goal_changes_max": int(changes.max()) if changes.size else 0,
+                "goal_changes_total": int(changes.sum()),
+                "contacts": int(starts),
+                "min_separation": closest if math.isfinite(closest) else None,
+                "start_time": float(t[rows[0]]),
+            }
+        )
+    return out

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -186,29 +186,39 @@ def prepare_show(
     if show.bands:
         # lines too crowded for n robots become bands (planner.goals.fit_lines)
         steps = tuple(
-            Step(s.name, s.hold, fit_lines(s.patterns, n, spacing, check=check_goals))
+            replace(s, patterns=fit_lines(s.patterns, n, spacing, check=check_goals))
             for s in show.steps
         )
         show = Show(show.name, show.robots, steps, show.bands)
     for i, step in enumerate(show.steps):
         try:
             validate_step(step, arena.half_extent)
+            if step.dynamic:
+                check_moving_patterns(step, arena.half_extent, where / "step" / i)
         except PatternError as e:
             w = where / "step" / i
             if e.pattern_index is not None:
-                w = w / "pattern" / e.pattern_index
+                w = w / "pattern" / step.source_index(e.pattern_index)
             raise w.error(
                 f"{e.reason} (scaled by {scale:.3f} for {n} robots)" if scale != 1 else e.reason
             ) from None
     if check_goals:
         for i, step in enumerate(show.steps):
             try:
-                generate_goals(step.patterns, n, seed=0, min_spacing=spacing)
+                goals = generate_goals(step.patterns, n, seed=0, min_spacing=spacing)
             except CapacityError as e:
                 w = where / "step" / i
                 if e.pattern_index is not None:
-                    w = w / "pattern" / e.pattern_index
+                    w = w / "pattern" / step.source_index(e.pattern_index)
                 raise w.error(f"{n} robots: {e}") from None
+            if step.dynamic:
+                check_dynamic_step(
+                    step,
+                    goals,
+                    where / "step" / i,
+                    min_spacing=spacing,
+                    max_goal_speed=max_goal_speed(robot or load_robot_type("epuck")),
+                )
     return LoadedShow(show, scale, arena, n, where.source)
 
 
@@ -233,16 +243,18 @@ def parse_show(data: dict[str, Any], where: Where, base_dir: Path) -> Show:
 
 def parse_step(data: Any, where: Where, base_dir: Path) -> Step:
     data = table(data, where)
-    check_keys(data, where, {"name", "hold", "pattern"}, {"name", "pattern"})
+    check_keys(data, where, {"name", "hold", "pattern"} | _STEP_ANIMATION, {"name", "pattern"})
     name = string(data["name"], where / "name")
     hold = number(data.get("hold", 0.0), where / "hold", nonneg=True)
     items = data["pattern"]
     if not isinstance(items, list) or not items:
         raise (where / "pattern").error("must be a non-empty array of [[step.pattern]] tables")
-    patterns = tuple(
-        parse_pattern(item, where / "pattern" / j, base_dir) for j, item in enumerate(items)
-    )
-    return Step(name, hold, patterns)
+    if not _animated(data, items):
+        patterns = tuple(
+            parse_pattern(item, where / "pattern" / j, base_dir) for j, item in enumerate(items)
+        )
+        return Step(name, hold, patterns)
+    return parse_dynamic_step(data, items, where, base_dir, name, hold)
 
 
 def parse_pattern(data: Any, where: Where, base_dir: Path) -> Pattern:
@@ -314,6 +326,258 @@ def _build(
     return P.image(file, threshold, box, color)
 
 
+# --------------------------------------------------------------------------------------------
+# dynamic steps: keyframes, frame sequences, colour images (docs/architecture.md section 12)
+
+_STEP_ANIMATION = {"duration", "loop"}
+_PATTERN_ANIMATION = {"key", "pivot"}
+_KEY_KEYS = {"t", "translate", "rotate", "scale"}
+_FRAMES_KEYS = {"shape", "color", "files", "file", "fps", "box", "threshold"}
+_COLOR_IMAGE_KEYS = {"shape", "colors", "file", "box", "max_colors"}
+
+
+def _animated(data: dict[str, Any], items: list) -> bool:
+    """A step that needs the dynamic parser: step timing keys, or a pattern with keys, pivot,
+    frames or colours from the image."""
+    if _STEP_ANIMATION & data.keys():
+        return True
+    for item in items:
+        if isinstance(item, dict) and (
+            _PATTERN_ANIMATION & item.keys() or item.get("shape") == "frames" or "colors" in item
+        ):
+            return True
+    return False
+
+
+def parse_dynamic_step(
+    data: dict[str, Any], items: list, where: Where, base_dir: Path, name: str, hold: float
+) -> Step:
+    """A step with keyframes, frame sequences or colour images (docs/patterns.md)."""
+    duration = None
+    if "duration" in data:
+        duration = number(data["duration"], where / "duration", nonneg=True)
+    loop = data.get("loop", False)
+    if not isinstance(loop, bool):
+        raise (where / "loop").error(f"must be true or false, got {loop!r}")
+    patterns: list[Pattern] = []
+    motions: list[Any] = []
+    origin: list[int] = []
+    for j, item in enumerate(items):
+        ps, motion = _parse_moving_pattern(item, where / "pattern" / j, base_dir, duration, loop)
+        patterns.extend(ps)
+        motions.extend([motion] * len(ps))
+        origin.extend([j] * len(ps))
+    if not any(m is not None for m in motions):
+        if duration is not None or loop:
+            key = "duration" if duration is not None else "loop"
+            raise (where / key).error(
+                "a step with duration or loop needs a pattern with [[step.pattern.key]] or "
+                'shape = "frames"'
+            )
+        return Step(name, hold, tuple(patterns), origin=tuple(origin))
+    length = max(_motion_duration(m) for m in motions if m is not None)
+    return Step(
+        name,
+        hold,
+        tuple(patterns),
+        motions=tuple(motions),
+        duration=length if duration is None else duration,
+        loop=loop,
+        origin=tuple(origin),
+    )
+
+
+def _motion_duration(motion: Any) -> float:
+    return float(motion.duration)
+
+
+def _parse_moving_pattern(
+    data: Any, where: Where, base_dir: Path, duration: float | None, loop: bool
+) -> tuple[list[Pattern], Any]:
+    """(patterns, motion) of one [[step.pattern]] of a dynamic step: a colour image gives
+    several patterns sharing one motion; a frame sequence's pattern is its frame 0."""
+    from planner.animation import AnimationError, make_animation
+    from planner.morph import MorphError, make_sequence
+
+    data = table(data, where)
+    shape = data.get("shape")
+    if shape == "frames":
+        if _PATTERN_ANIMATION & data.keys():
+            bad = sorted(_PATTERN_ANIMATION & data.keys())[0]
+            raise (where / bad).error("a frame sequence moves by its frames, not by keys")
+        frames = _parse_frames(data, where, base_dir)
+        fps = number(data.get("fps", 1.0), where / "fps", positive=True)
+        try:
+            seq = make_sequence(frames, fps, duration=duration, loop=loop)
+        except MorphError as e:
+            raise (where / ("fps" if "fps" in e.reason else "files")).error(e.reason) from None
+        return [frames[0]], seq
+    rest = {k: v for k, v in data.items() if k not in _PATTERN_ANIMATION}
+    if "colors" in data:
+        patterns = _parse_color_image(rest, where, base_dir)
+    else:
+        patterns = [parse_pattern(rest, where, base_dir)]
+    if "key" not in data:
+        if "pivot" in data:
+            raise (where / "pivot").error("pivot needs [[step.pattern.key]] tables")
+        return patterns, None
+    items = data["key"]
+    if not isinstance(items, list) or not items:
+        raise (where / "key").error("must be a non-empty array of [[step.pattern.key]] tables")
+    keys = [_parse_key(item, where / "key" / i) for i, item in enumerate(items)]
+    pivot = _xy(data, where, "pivot") if "pivot" in data else None
+    import shapely
+
+    centroid = shapely.union_all([p.geometry for p in patterns]).centroid
+    try:
+        animation = make_animation(
+            keys, pivot=pivot, centroid=(centroid.x, centroid.y), duration=duration, loop=loop
+        )
+    except AnimationError as e:
+        w = where / "key" / e.key if e.key is not None else where / "key"
+        raise w.error(e.reason) from None
+    return patterns, animation
+
+
+def _parse_key(data: Any, where: Where):
+    from planner.animation import AnimationError, Key
+
+    data = table(data, where)
+    check_keys(data, where, _KEY_KEYS, {"t"})
+    t = number(data["t"], where / "t", nonneg=True)
+    translate = _xy(data, where, "translate") if "translate" in data else (0.0, 0.0)
+    rotate = number(data.get("rotate", 0.0), where / "rotate")
+    scale = number(data.get("scale", 1.0), where / "scale", positive=True)
+    try:
+        return Key(t, tuple(float(v) for v in translate), rotate, scale)
+    except AnimationError as e:
+        raise where.error(e.reason) from None
+
+
+def _parse_box(data: dict[str, Any], w: Where) -> np.ndarray:
+    box = array(data["box"], w / "box", (4,))
+    if not (box[2] > box[0] and box[3] > box[1]):
+        raise (w / "box").error(
+            f"must be [x_min, y_min, x_max, y_max] with max > min, got {box.tolist()}"
+        )
+    return box
+
+
+def _parse_frames(data: dict[str, Any], w: Where, base: Path) -> list[Pattern]:
+    """shape = "frames": PNG masks ``files`` or an animated GIF ``file`` fitted into ``box``."""
+    from planner.morph import MorphError, load_frames, load_gif
+
+    check_keys(data, w, _FRAMES_KEYS, {"shape", "color", "box"})
+    if ("files" in data) == ("file" in data):
+        raise w.error("a frame sequence needs either files = [PNG, ...] or file = GIF")
+    color = _color(data["color"], w / "color")
+    box = _parse_box(data, w)
+    threshold = number(data.get("threshold", 127), w / "threshold", nonneg=True)
+    if threshold >= 255:
+        raise (w / "threshold").error(f"must be < 255, got {threshold}")
+    key = "files" if "files" in data else "file"
+    try:
+        if key == "files":
+            files = data["files"]
+            if not isinstance(files, list) or not files:
+                raise (w / "files").error("must be a non-empty list of PNG files")
+            paths = [base / string(f, w / "files" / i) for i, f in enumerate(files)]
+            return list(load_frames(paths, threshold, box, color))
+        return list(load_gif(base / string(data["file"], w / "file"), threshold, box, color))
+    except (PatternError, MorphError) as e:
+        raise (w / key).error(e.reason) from None
+
+
+def _parse_color_image(data: dict[str, Any], w: Where, base: Path) -> list[Pattern]:
+    """shape = "image" with colors = "image": one pattern per colour region."""
+    from planner.color_image import DEFAULT_MAX_COLORS, color_image
+
+    check_keys(data, w, _COLOR_IMAGE_KEYS, {"shape", "colors", "file", "box"})
+    if data["shape"] != "image":
+        raise (w / "colors").error(f'colors = "image" needs shape = "image", not {data["shape"]!r}')
+    if data["colors"] != "image":
+        raise (w / "colors").error(
+            f'must be "image" (use color = [r, g, b] for one colour), got {data["colors"]!r}'
+        )
+    box = _parse_box(data, w)
+    max_colors = integer(data.get("max_colors", DEFAULT_MAX_COLORS), w / "max_colors", minimum=1)
+    try:
+        return color_image(base / string(data["file"], w / "file"), box, max_colors=max_colors)
+    except PatternError as e:
+        raise (w / "file").error(e.reason) from None
+
+
+def check_moving_patterns(step: Step, half_extent: np.ndarray, where: Where) -> None:
+    """A dynamic step's patterns stay in the arena and apart at every animation time (sampled
+    at the keys and every 5 deg of rotation between them; every frame of a frame sequence)."""
+    from planner.animation import Animation
+    from planner.morph import FrameSequence
+
+    times = {0.0}
+    for m in step.motions:
+        if isinstance(m, Animation):
+            times.update(m.sample_times().tolist())
+    for m in step.motions:
+        if isinstance(m, FrameSequence):  # frame k at a = k / fps
+            times.update((np.arange(len(m)) / m.fps).tolist())
+    for a in sorted(times):
+        moved = []
+        for p, m in zip(step.patterns, step.motions, strict=False):
+            if isinstance(m, Animation):
+                p = Pattern(p.kind, m.apply_geometry(p.geometry, a), p.color)
+            elif isinstance(m, FrameSequence):
+                p = m.patterns[min(int(math.floor(a * m.fps + 1e-9)), len(m) - 1)]
+            moved.append(p)
+        try:
+            validate_step(Step(step.name, step.hold, tuple(moved)), half_extent)
+        except PatternError as e:
+            w = (
+                where
+                if e.pattern_index is None
+                else where / "pattern" / step.source_index(e.pattern_index)
+            )
+            raise w.error(f"at animation time {a:g} s: {e.reason}") from None
+
+
+def check_dynamic_step(
+    step: Step, goals: Any, where: Where, *, min_spacing: float, max_goal_speed: float
+) -> None:
+    """Load-time refusals of a dynamic step whose goals (planner.goals.Goals at rest) would move
+    faster than ``max_goal_speed`` m/s or come closer than ``min_spacing`` m by scaling
+    (docs/architecture.md section 12), naming step, pattern and figure."""
+    from planner.animation import AnimationError, check_goal_spacing, check_goal_speed
+    from planner.goals import _closest_pair
+    from planner.morph import FrameSequence, MorphError
+    from planner.motion import sequence_goals
+
+    for j, motion in enumerate(step.motions):
+        if motion is None:
+            continue
+        w = where / "pattern" / step.source_index(j)
+        sel = goals.pattern == j
+        rest = goals.positions[sel]
+        if isinstance(motion, FrameSequence):
+            try:
+                fg = sequence_goals(motion, rest)
+            except MorphError as e:
+                raise (w / "files").error(f"step {step.name!r} pattern[{j}]: {e.reason}") from None
+            speed, frame, _ = fg.max_speed()
+            if speed > max_goal_speed + 1e-12:
+                raise (w / "fps").error(
+                    f"step {step.name!r} pattern[{j}]: goals move at up to {speed:.3g} m/s "
+                    f"(frame {frame} to {frame + 1}), faster than max_goal_speed "
+                    f"{max_goal_speed:.3g} m/s; lower fps"
+                )
+            continue
+        try:
+            check_goal_speed(motion, rest, max_goal_speed, step=step.name, pattern=j)
+            pair = _closest_pair(rest)
+            if pair is not None:
+                check_goal_spacing(motion, pair[2], min_spacing, step=step.name, pattern=j)
+        except AnimationError as e:
+            raise (w / "key").error(e.reason) from None
+
+
 def _xy(d: dict[str, Any], w: Where, key: str) -> np.ndarray:
     return array(d[key], w / key, (2,))
 
@@ -325,6 +589,14 @@ def _color(data: Any, where: Where) -> tuple[int, int, int]:
     if any(v > 255 for v in rgb):
         raise where.error(f"must be integers 0..255, got {rgb}")
     return (rgb[0], rgb[1], rgb[2])
+
+
+def max_goal_speed(robot: RobotType) -> float:
+    """The robot type's max_goal_speed, m/s (default 0.5 vmax, docs/architecture.md 12)."""
+    from planner.animation import default_max_goal_speed
+
+    own = getattr(robot, "max_goal_speed", None)
+    return float(own) if own is not None else default_max_goal_speed(robot.max_speed)
 
 
 def load_show_request(

@@ -43,6 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trace", metavar="F.npz", help="ground truth at every control tick")
     p.add_argument("--plot", metavar="F.png", help="trajectories per step over the patterns")
     p.add_argument("--summary", metavar="F.json", help="per-transition figures and totals")
+    p.add_argument(
+        "--video", metavar="F.mp4", help="the run from above (.mp4, .avi or .gif), one frame a tick"
+    )
     p.add_argument("--realtime", action="store_true", help="pace to the wall clock")
     p.add_argument(
         "--perturb",
@@ -146,6 +149,13 @@ def run(args: argparse.Namespace) -> int:
         from swarmstage.plots import plot_trajectories
 
         plot_trajectories(result.trace, show.show, show.arena.half_extent, args.plot)
+    if args.video:
+        from swarmstage.video import write_video
+
+        try:
+            write_video(args.video, result.trace, show.show, show.arena.half_extent)
+        except ValueError as e:
+            raise SystemExit(f"swarmstage sim: error: {e}") from None
     if args.record and args.loop == "ideal":
         from swarmstage.record import record_trace
 

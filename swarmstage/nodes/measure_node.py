@@ -32,6 +32,7 @@ from swarmstage.measure import (
     Referee,
     RunResult,
     TraceRecorder,
+    animation_figures,
     build_result,
 )
 from swarmstage.messages import NO_STEP, CommandsMsg, GoalsMsg, PosesMsg, ShowReply
@@ -86,6 +87,8 @@ class MeasureNode:
         self._latest: PosesMsg | None = None  # poses mode: the newest tracked poses
         self._cmds: dict[int, CommandsMsg] = {}  # poses mode: commands waiting for their goals
         self._timeouts: list[int] = []  # steps the show runner timed out, not yet marked
+        # animation clocks [start s, end s or inf] from the planner's show state (section 12)
+        self._clocks: list[list[float]] = []
         k = node.keys
         if truth:
             node.subscribe(k.truth, PosesMsg, self.on_truth)
@@ -142,6 +145,33 @@ class MeasureNode:
                 self._timeouts.append(step)
         if msg.state == "finished":
             self.finished = True
+        self._on_animation(msg.message)
+
+    def _on_animation(self, message: str) -> None:
+        """``animate <start>`` / ``animated <start> <end>`` (the planner node's notes)."""
+        words = message.split()
+        try:
+            if words and words[0] == "animate" and len(words) == 2:
+                start = float(words[1])
+                if not any(c[0] == start for c in self._clocks):
+                    self._clocks.append([start, float("inf")])
+            elif words and words[0] == "animated" and len(words) == 3:
+                start, end = float(words[1]), float(words[2])
+                for c in self._clocks:
+                    if c[0] == start:
+                        c[1] = end
+                        break
+                else:
+                    self._clocks.append([start, end])
+        except ValueError:
+            log.warning("unreadable animation note in the show state: %r", message)
+
+    def anim_time(self, t: float) -> float:
+        """The animation time (s) of a tick at time t, NaN outside an animation."""
+        for start, end in self._clocks:
+            if start < t <= end + 1e-9:
+                return t - start
+        return float("nan")
 
     def run(self, stop: threading.Event, poll: float = 0.05) -> None:
         """The node's loop: handle messages, and measure overdue ticks even when none come."""
@@ -201,7 +231,7 @@ class MeasureNode:
                 self._mark_timeouts()
             self.step = step
         self.meter.tick(t, pose[:, :2], goal, step, self.names.get(step, ""), v, w)
-        self.trace.add(t, pose, goal, v, w, self.step, alive)
+        self.trace.add(t, pose, goal, v, w, self.step, alive, anim=self.anim_time(t))
         self.measured += 1
 
     def _mark_timeouts(self) -> None:
@@ -236,6 +266,9 @@ class MeasureNode:
         if sim_time is None:
             span = 0.0 if m.first_time is None else m.last_time - m.first_time
             sim_time = span + self.robot.control_period if m.ticks else 0.0
+        animated = animation_figures(self.trace.arrays(), self.names, self.robot.min_goal_spacing)
+        if animated:
+            extra = {**extra, "animated": animated}
         return build_result(
             m,
             self.trace,

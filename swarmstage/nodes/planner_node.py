@@ -116,17 +116,20 @@ class PlannerNode:
         table of trackable polygons (NH-ORCA's first call): a step change on the tick is then a
         cache hit, not a Lloyd run of hundreds of ms. Returns the seconds it took."""
         from planner.goals import generate_goals
+        from planner.motion import StepMotion
         from planner.tracking import trackable_polygon
 
         t0 = time.perf_counter()
         trackable_polygon(np.zeros(1), np.zeros(1), self.robot)
         for step in () if show is None else show.steps:
-            generate_goals(
+            goals = generate_goals(
                 step.patterns,
                 self.ids.shape[0],
                 seed=self.planner.seed,
                 min_spacing=self.robot.min_goal_spacing,
             )
+            if step.dynamic:  # a frame sequence's frame goals, ahead of its animation
+                StepMotion(step).prepare(goals)
         return time.perf_counter() - t0
 
     # ----------------------------------------------------------------------------- inputs
@@ -188,9 +191,14 @@ class PlannerNode:
                 self._apply(self.runner.start(stamp), tick)
         # lost robots (locked once, not valid now) stand still: static obstacles at their last
         # known pose; never-seen robots have no pose at all
-        cmds = self.planner.step(self.poses, stamp, active=self.valid)
+        cmds = self.planner.step(
+            self.poses, stamp, active=self.valid, goal_motion=self.runner.goal_motion
+        )
         step = self.runner.step if self.runner.state in ("moving", "holding") else NO_STEP
+        clock = (self.runner.anim_start, self.runner.anim_end)
         change = self.runner.update(stamp, cmds.distance, cmds.goal_index >= 0)
+        if change is None and clock != (self.runner.anim_start, self.runner.anim_end):
+            self._publish_animation()
         self.node.publish(
             self.node.keys.cmd,
             CommandsMsg(tick, stamp, self.ids, cmds.v, cmds.w, cmds.leds),
@@ -246,10 +254,23 @@ class PlannerNode:
         )
         self.node.publish(self.node.keys.show_state, self.status(message=change.reason))
 
+    def _publish_animation(self) -> None:
+        """The animation clock of a dynamic step started or ended: the show state says when
+        (``animate <start s>`` / ``animated <start s> <end s>``), so the measurement listener
+        knows the animation time of every tick (docs/architecture.md section 12)."""
+        r = self.runner
+        if r.anim_end is None:
+            message = f"animate {r.anim_start!r}"
+        else:
+            message = f"animated {r.anim_start!r} {r.anim_end!r}"
+        self.node.publish(self.node.keys.show_state, self.status(message=message))
+
     def _publish_goals(self, tick: int, stamp: float, step: int, cmds: Commands) -> None:
         goals = self.planner.goals
         if step != NO_STEP and goals is not None:
             positions, colors, pattern = goals.positions, goals.colors, goals.pattern
+            if self.planner.goal_positions is not None:
+                positions = self.planner.goal_positions  # moving goals of a dynamic step
             assignment = cmds.goal_index
         else:
             step = NO_STEP
