@@ -545,7 +545,12 @@ def check_dynamic_step(
     """Load-time refusals of a dynamic step whose goals (planner.goals.Goals at rest) would move
     faster than ``max_goal_speed`` m/s or come closer than ``min_spacing`` m by scaling
     (docs/architecture.md section 12), naming step, pattern and figure."""
-    from planner.animation import AnimationError, check_goal_spacing, check_goal_speed
+    from planner.animation import (
+        AnimationError,
+        check_goal_spacing,
+        check_goal_speed,
+        hull_points,
+    )
     from planner.goals import _closest_pair
     from planner.morph import FrameSequence, MorphError
     from planner.motion import sequence_goals
@@ -570,7 +575,9 @@ def check_dynamic_step(
                 )
             continue
         try:
-            check_goal_speed(motion, rest, max_goal_speed, step=step.name, pattern=j)
+            # the hull's vertices bound every goal inside the pattern (planner.animation)
+            hull = hull_points(step.patterns[j].geometry)
+            check_goal_speed(motion, hull, max_goal_speed, step=step.name, pattern=j)
             pair = _closest_pair(rest)
             if pair is not None:
                 check_goal_spacing(motion, pair[2], min_spacing, step=step.name, pattern=j)
