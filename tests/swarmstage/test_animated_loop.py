@@ -1,0 +1,104 @@
+"""An animated step in the loop (docs/architecture.md section 12): 20 robots tracking goals that
+move at up to 0.5 vmax, measured from the trace; ``swarmstage sim --video``."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from swarmstage.backends.sim import run_full
+from swarmstage.bus import loopback_endpoint
+from swarmstage.cli import main
+from swarmstage.ideal_loop import run_ideal
+from swarmstage.shows import load_show
+from swarmstage.simulation import SimOptions
+
+# a ring (0.3..0.55 m) turned by 1.4 rad in 12 s: its rim at 0.064 m/s, just under 0.5 vmax
+SPIN = """
+name = "spin"
+robots = 20
+[[step]]
+name = "turning ring"
+hold = 0.5
+duration = 12.0
+  [[step.pattern]]
+  shape = "ring"
+  center = [0.0, 0.0]
+  r_inner = 0.3
+  r_outer = 0.55
+  color = [255, 200, 0]
+  pivot = [0.0, 0.0]
+  [[step.pattern.key]]
+  t = 0.0
+  [[step.pattern.key]]
+  t = 12.0
+  rotate = 1.4
+"""
+
+
+@pytest.fixture(scope="module")
+def spin(tmp_path_factory):
+    f = tmp_path_factory.mktemp("spin") / "spin.toml"
+    f.write_text(SPIN)
+    return f
+
+
+def _check_tracking(result, epuck):
+    assert result.completed and result.contacts == 0
+    (fig,) = result.extra["animated"]
+    assert fig["name"] == "turning ring"
+    assert fig["anim_time"] == pytest.approx(12.0, abs=0.11)
+    anim = result.trace["anim"]
+    live = np.isfinite(anim)
+    assert 115 <= live.sum() <= 122 and np.nanmax(anim) == pytest.approx(12.0)
+    # the goals really moved: the fastest goal near 0.5 vmax
+    goal = result.trace["goal"][live]
+    speed = np.linalg.norm(np.diff(goal, axis=0), axis=2) / epuck.control_period
+    assert 0.055 < np.nanmax(speed) <= 0.5 * epuck.max_speed + 1e-9
+    assert fig["tracking_rms"] <= 0.020 and fig["tracking_max"] <= 0.080, fig
+    assert fig["contacts"] == 0
+    assert fig["goal_changes_max"] <= math.ceil(fig["anim_time"] / 10.0), fig
+    return fig
+
+
+def test_ideal_loop_tracks_a_turning_ring(epuck, spin):
+    show = load_show(spin, robots=20)
+    result = run_ideal(epuck, show, 20, SimOptions(seed=1))
+    fig = _check_tracking(result, epuck)
+    assert fig["tracking_rms"] < 0.01
+
+
+@pytest.mark.slow
+def test_full_loop_tracks_a_turning_ring(epuck, spin):
+    show = load_show(spin, robots=20)
+    result = run_full(epuck, show, 20, SimOptions(seed=1), endpoint=loopback_endpoint())
+    _check_tracking(result, epuck)
+    assert result.extra["lockstep"]["missed"] == 0
+
+
+def test_sim_video_writes_a_readable_file(tmp_path, spin):
+    import cv2
+
+    video, summary = tmp_path / "a.mp4", tmp_path / "s.json"
+    args = ["sim", "--show", str(spin), "--robots", "6", "--loop", "ideal", "--duration", "8"]
+    code = main(args + ["--video", str(video), "--summary", str(summary), "--quiet"])
+    assert code == 1  # cut short by --duration
+    ticks = json.loads(summary.read_text())["ticks"]
+    cap = cv2.VideoCapture(str(video))
+    assert cap.isOpened()
+    frames, first = 0, None
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        first = img if first is None else first
+        frames += 1
+    cap.release()
+    assert frames == ticks == 80
+    assert first.shape[0] > 400 and first.shape[1] > 400
+    # robots are drawn in their LED colour: the ring's yellow (BGR ~ (0, 200, 255)) shows
+    yellow = (first[:, :, 2] > 200) & (first[:, :, 1] > 150) & (first[:, :, 0] < 80)
+    assert yellow.sum() > 50
