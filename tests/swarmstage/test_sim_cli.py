@@ -42,8 +42,9 @@ def test_sim_ideal_writes_trace_summary_plot_record(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "contacts 0, wheel-limit breaches 0" in printed and "completed" in printed
     trace = np.load(out["npz"])
-    assert set(trace.files) == {"t", "pose", "goal", "cmd", "step", "alive", "id", "radius"}
+    assert set(trace.files) == {"t", "pose", "goal", "cmd", "step", "alive", "id", "radius", "anim"}
     T = trace["t"].shape[0]
+    assert trace["anim"].shape == (T,) and np.all(np.isnan(trace["anim"]))  # no animated step
     assert trace["pose"].shape == (T, 4, 3) and trace["id"].tolist() == [1, 2, 3, 4]
     summary = json.loads(out["json"].read_text())
     assert summary["robots"] == 4 and summary["contacts"] == 0 and summary["completed"]
