@@ -20,15 +20,16 @@ leaves of the sensor's range, above the bloom halo between two LEDs 15 mm apart)
 - **Pixels**: one full-frame comparison with the level map (``cv2.compare``) and
   ``cv2.findNonZero``; everything after works on these sparse pixels only.
 - **Components**: 8-connected components of the sparse pixels: runs along the rows, joined to
-  the runs they touch in the row above (sorted search), labelled by minimum-label propagation
-  with pointer jumping: no full-frame labelling pass.
+  the runs they touch in the row above by union-find: no full-frame labelling pass. This and
+  the per-blob sums below are loops over the sparse pixels compiled with numba (cached on
+  disk), a few microseconds per hundred blobs.
 - **Cores**: a component larger than ``split_area`` pixels (an LED is smaller) is looked at
   again at ``split_level`` of the way from its level to its peak, and replaced by the cores
   that leaves: LEDs whose blooms merged come apart, and an LED crossing a glare patch keeps its
   own saturated core instead of a centroid dragged into the glare.
 - **Centroids**: weight of a pixel ``I - level`` (continuous: the pixels that just cross the
   level add almost nothing, so truncating a spot's tails biases a symmetric spot's centroid by
-  < 0.01 px); all statistics by ``np.bincount`` over labels, no per-blob Python loop.
+  < 0.01 px); all statistics in one compiled pass over the pixels, no per-blob Python loop.
 
 Pixel convention (OpenCV, as ``tracker.camera_model``): pixel (row i, column j) has its centre at
 (u, v) = (j, i).
@@ -40,6 +41,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -120,69 +122,183 @@ def level_map(shape: tuple[int, int], bg: np.ndarray, cfg: DetectorConfig) -> np
     h, w = shape
     level = bg + np.maximum(float(cfg.threshold), cfg.relative_level * (255.0 - bg))
     full = cv2.resize(level.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
-    return np.clip(np.rint(full), 0, 255).astype(np.uint8)
+    # rounded to nearest and saturated in one OpenCV pass (the levels are >= 0)
+    return cv2.convertScaleAbs(full)
 
 
-def _components(idx: np.ndarray, x: np.ndarray, width: int) -> tuple[int, np.ndarray]:
+@njit(cache=True)
+def _label_runs(idx, x, width, labels):
     """8-connected components of the pixels at sorted linear indices ``idx`` (row-major, image
-    ``width``) with columns ``x``: (count, (k,) labels). Pixels are grouped into runs along the
-    rows; a run joins the runs of the row above that it touches (diagonals included); the runs'
-    graph is labelled by minimum-label propagation with pointer jumping."""
+    ``width``) with columns ``x``: writes each pixel's label into ``labels`` (k,) and returns
+    the count. Components are numbered in the order of their first pixel (row-major), the
+    order the rows' runs come in. Runs along the rows; a run joins the runs of the row above
+    that it touches (diagonals included) by union-find, the smaller run index the root."""
     k = idx.size
     if k == 0:
-        return 0, np.zeros(0, np.int64)
-    start = np.ones(k, dtype=bool)
-    start[1:] = (idx[1:] != idx[:-1] + 1) | (x[1:] == 0)
-    run_of = np.cumsum(start) - 1
-    first = np.flatnonzero(start)
-    last = np.append(first[1:], k) - 1
-    row = idx[first] // width
-    x0, x1 = x[first], x[last]
-    nr = first.size
-    key = row * width + x0  # sorted
-    # the rightmost run of the row above that starts at or before x1 + 1, then its left
-    # neighbours while they still reach x0 - 1
-    pos = np.searchsorted(key, (row - 1) * width + np.minimum(x1 + 1, width - 1), side="right") - 1
-    src, dst = [], []
-    cand = np.arange(nr)
-    while cand.size:
-        p = pos[cand]
-        pc = np.maximum(p, 0)
-        ok = (p >= 0) & (row[pc] == row[cand] - 1) & (x1[pc] >= x0[cand] - 1)
-        src.append(cand[ok])
-        dst.append(pc[ok])
-        cand = cand[ok]
-        pos[cand] -= 1
-    r = np.concatenate(src)
-    c = np.concatenate(dst)
-    # union by minimum label along the edges, with pointer jumping (a few rounds for blobs)
-    lab = np.arange(nr)
-    while True:
-        new = lab.copy()
-        np.minimum.at(new, r, lab[c])
-        np.minimum.at(new, c, lab[r])
-        new = new[new]
-        while True:
-            jumped = new[new]
-            if np.array_equal(jumped, new):
-                break
-            new = jumped
-        if np.array_equal(new, lab):
-            break
-        lab = new
-    roots, run_label = np.unique(lab, return_inverse=True)
-    return int(roots.size), run_label[run_of]
+        return 0
+    run_of = np.empty(k, np.int64)
+    start = np.empty(k, np.int64)
+    nr = 0
+    for i in range(k):
+        if i == 0 or idx[i] != idx[i - 1] + 1 or x[i] == 0:
+            start[nr] = i
+            nr += 1
+        run_of[i] = nr - 1
+    row = np.empty(nr, np.int64)
+    x0 = np.empty(nr, np.int64)
+    x1 = np.empty(nr, np.int64)
+    for r in range(nr):
+        s = start[r]
+        e = start[r + 1] - 1 if r + 1 < nr else k - 1
+        row[r] = idx[s] // width
+        x0[r] = x[s]
+        x1[r] = x[e]
+    parent = np.arange(nr)
+    # runs of the row above the current run's row: [prev_lo, prev_hi)
+    prev_lo, prev_hi, cur_lo = 0, 0, 0
+    p = 0
+    for r in range(nr):
+        if r == 0 or row[r] != row[r - 1]:
+            if r > 0 and row[r] == row[r - 1] + 1:
+                prev_lo, prev_hi = cur_lo, r
+            else:
+                prev_lo, prev_hi = r, r
+            cur_lo = r
+            p = prev_lo
+        while p < prev_hi and x1[p] < x0[r] - 1:
+            p += 1
+        q = p
+        while q < prev_hi and x0[q] <= x1[r] + 1:
+            # union(r, q): roots by path halving, the smaller index becomes the root
+            a = r
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            b = q
+            while parent[b] != b:
+                parent[b] = parent[parent[b]]
+                b = parent[b]
+            if a < b:
+                parent[b] = a
+            elif b < a:
+                parent[a] = b
+            q += 1
+    run_label = np.empty(nr, np.int64)
+    count = 0
+    for r in range(nr):
+        a = r
+        while parent[a] != a:
+            a = parent[a]
+        if a == r:
+            run_label[r] = count
+            count += 1
+        else:
+            run_label[r] = run_label[a]
+    for i in range(k):
+        labels[i] = run_label[run_of[i]]
+    return count
 
 
-def _stats(
-    label: np.ndarray, count: int, x: np.ndarray, y: np.ndarray, w: np.ndarray
-) -> tuple[np.ndarray, ...]:
-    """Per label: area, flux, and the weighted sums of x, y, x^2, y^2, xy."""
-    area = np.bincount(label, minlength=count)
-    sums = [np.bincount(label, weights=w * f, minlength=count) for f in (1.0, x, y)]
-    wx, wy = w * x, w * y
-    sums += [np.bincount(label, weights=g, minlength=count) for g in (wx * x, wy * y, wx * y)]
-    return (area, *sums)
+@njit(cache=True)
+def _sums(label, count, x, y, w, out):
+    """Per label into ``out`` (count, 7): area, and the weighted sums of 1, x, y, x^2, y^2, xy
+    (in pixel order: what ``np.bincount`` adds)."""
+    out[:count] = 0.0
+    for i in range(label.size):
+        j = label[i]
+        wi = w[i]
+        wx = wi * x[i]
+        wy = wi * y[i]
+        out[j, 0] += 1.0
+        out[j, 1] += wi * 1.0
+        out[j, 2] += wx
+        out[j, 3] += wy
+        out[j, 4] += wx * x[i]
+        out[j, 5] += wy * y[i]
+        out[j, 6] += wx * y[i]
+
+
+@njit(cache=True)
+def _blob_sums(idx, x, y, value, level, width, split_area, split_level):
+    """Statistics (m, 7) per blob of the sparse pixels (sorted linear indices ``idx``, columns
+    ``x``, rows ``y``, grey ``value`` and ``level``): the components, each larger than
+    ``split_area`` pixels replaced by its cores at ``split_level`` when it has two or more
+    (module docstring). Rows: area, flux, sums of w x, w y, w x^2, w y^2, w x y."""
+    k = idx.size
+    label = np.empty(k, np.int64)
+    count = _label_runs(idx, x, width, label)
+    stats = np.empty((count, 7))
+    wgt = value - level
+    _sums(label, count, x, y, wgt, stats)
+    peak = np.zeros(count)
+    for i in range(k):
+        if value[i] > peak[label[i]]:
+            peak[label[i]] = value[i]
+    # core pixels of the big components, in pixel order
+    nbig = 0
+    for j in range(count):
+        if stats[j, 0] > split_area:
+            nbig += 1
+    if nbig == 0:
+        return stats
+    core = np.empty(k, np.int64)
+    core_at = np.empty(k)
+    nc = 0
+    for i in range(k):
+        j = label[i]
+        if stats[j, 0] > split_area:
+            at = level[i] + split_level * (peak[j] - level[i])
+            if value[i] > at:
+                core[nc] = i
+                core_at[nc] = at
+                nc += 1
+    if nc == 0:
+        return stats
+    core = core[:nc]
+    core_label = np.empty(nc, np.int64)
+    n_core = _label_runs(idx[core], x[core], width, core_label)
+    first_parent = np.zeros(n_core, np.int64)
+    for c in range(nc):
+        first_parent[core_label[c]] = label[core[c]]
+    cores_of = np.zeros(count, np.int64)
+    for c in range(n_core):
+        cores_of[first_parent[c]] += 1
+    # the cores of the components that split (weights I - split level), renumbered in order
+    keep = np.zeros(n_core, np.bool_)
+    for c in range(nc):
+        if cores_of[label[core[c]]] >= 2:
+            keep[core_label[c]] = True
+    new_id = np.full(n_core, -1, np.int64)
+    n_keep = 0
+    for c in range(n_core):
+        if keep[c]:
+            new_id[c] = n_keep
+            n_keep += 1
+    n_whole = 0
+    for j in range(count):
+        if cores_of[j] < 2:
+            n_whole += 1
+    out = np.empty((n_whole + n_keep, 7))
+    m = 0
+    for j in range(count):
+        if cores_of[j] < 2:
+            out[m] = stats[j]
+            m += 1
+    sub_label = np.empty(nc, np.int64)
+    sub_x = np.empty(nc)
+    sub_y = np.empty(nc)
+    sub_w = np.empty(nc)
+    ns = 0
+    for c in range(nc):
+        i = core[c]
+        if keep[core_label[c]]:
+            sub_label[ns] = new_id[core_label[c]]
+            sub_x[ns] = x[i]
+            sub_y[ns] = y[i]
+            sub_w[ns] = value[i] - core_at[c]
+            ns += 1
+    _sums(sub_label[:ns], n_keep, sub_x[:ns], sub_y[:ns], sub_w[:ns], out[n_whole:])
+    return out
 
 
 def detect_with_background(image: np.ndarray, bg: np.ndarray, cfg: DetectorConfig) -> Blobs:
@@ -204,63 +320,13 @@ def detect_with_level(image: np.ndarray, level_px: np.ndarray, cfg: DetectorConf
     idx = y * w + x  # findNonZero scans row by row: already sorted
     value = image[y, x].astype(np.float64)
     level = level_px[y, x].astype(np.float64)
-    count, label = _components(idx, x, w)
-    wgt = value - level
-    stats = _stats(label, count, x, y, wgt)
-    # components larger than an LED: their cores (bloom between LEDs, an LED by a hot spot)
-    big = np.flatnonzero(stats[0] > cfg.split_area)
-    if big.size:
-        stats = _split(big, label, count, x, y, value, level, idx, w, cfg, stats)
-    area, flux, sx, sy, sxx, syy, sxy = stats
+    stats = _blob_sums(idx, x, y, value, level, w, cfg.split_area, cfg.split_level)
+    area, flux, sx, sy, sxx, syy, sxy = stats.T
     ok = (area >= cfg.min_area) & (area <= cfg.max_area) & (flux >= cfg.min_flux)
     f = flux[ok]
     u, v = sx[ok] / f, sy[ok] / f
     cov = np.stack([sxx[ok] / f - u * u, syy[ok] / f - v * v, sxy[ok] / f - u * v], axis=1)
     return Blobs(np.stack([u, v], axis=1), area[ok].astype(np.int64), f, cov)
-
-
-def _split(
-    big: np.ndarray,
-    label: np.ndarray,
-    count: int,
-    x: np.ndarray,
-    y: np.ndarray,
-    value: np.ndarray,
-    level: np.ndarray,
-    idx: np.ndarray,
-    width: int,
-    cfg: DetectorConfig,
-    stats: tuple[np.ndarray, ...],
-) -> tuple[np.ndarray, ...]:
-    """Re-label the pixels of the components ``big`` at their split level and replace them by
-    their cores (statistics over the pixels above the split level, weights
-    ``I - split level``)."""
-    peak = np.zeros(count)
-    np.maximum.at(peak, label, value)
-    in_big = np.zeros(count, bool)
-    in_big[big] = True
-    sel = np.flatnonzero(in_big[label])
-    split_at = level[sel] + cfg.split_level * (peak[label[sel]] - level[sel])
-    core = sel[value[sel] > split_at]
-    if core.size == 0:
-        return stats
-    n_core, core_label = _components(idx[core], x[core], width)
-    parent = label[core]
-    # cores per parent component
-    first_parent = np.zeros(n_core, np.int64)
-    first_parent[core_label] = parent
-    cores_of = np.bincount(first_parent, minlength=count)
-    splits = cores_of >= 2
-    if not splits.any():
-        return stats
-    use = splits[parent]
-    wgt = value[core[use]] - split_at[np.searchsorted(sel, core[use])]
-    sub = core_label[use]
-    cores = _stats(sub, n_core, x[core[use]], y[core[use]], wgt)
-    keep_sub = np.zeros(n_core, bool)
-    keep_sub[np.unique(sub)] = True
-    whole = ~splits
-    return tuple(np.concatenate([a[whole], b[keep_sub]]) for a, b in zip(stats, cores, strict=True))
 
 
 def detect_blobs(image: np.ndarray, config: DetectorConfig | None = None) -> Blobs:
