@@ -48,6 +48,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -302,10 +303,7 @@ class CodeDecoder:
         hi_p = self.bit_period / (1.0 - cfg.max_drift)
         P = np.clip(self.period[rows, None] * (1.0 + self._period_steps[None, :]), lo_p, hi_p)
         phi = self.phase[rows, None] + self._phase_steps[None, :] * self.period[rows, None]
-        x = (mid[:, None, None, :] - phi[:, :, None, None]) / P[:, None, :, None]  # (r,f,p,T)
-        resid = np.abs(x - np.round(x)) * P[:, None, :, None]
-        margin = np.where(have[:, None, None, :], half[:, None, None, :] - resid, np.inf)
-        score = margin.min(axis=3)  # (r, f, p)
+        score = _clock_scores(mid, half, have, phi, P)  # (r, f, p)
         # ties: keep the previous period, then the previous phase
         tie = np.abs(self._period_steps)[None, :] + 1e-2 * np.abs(self._phase_steps)[:, None]
         score = score - 1e-4 * self.bit_period * tie[None, :, :]
@@ -627,3 +625,30 @@ _SLOT_FIELDS = (
     "bit_off",
     "bit_tag",
 )
+
+
+@njit(cache=True)
+def _clock_scores(
+    mid: np.ndarray, half: np.ndarray, have: np.ndarray, phi: np.ndarray, P: np.ndarray
+) -> np.ndarray:
+    """(r, f, p) score of every candidate clock: the smallest margin (s) by which a transition's
+    nearest predicted boundary lies inside its interval (``mid`` +- ``half``, (r, T) s; ``have``
+    (r, T) the transitions held), for phases ``phi`` (r, f) s and periods ``P`` (r, p) s.
+    Compiled: the grid is r x f x p x T, a few hundred thousand terms for a large fleet."""
+    r, nf = phi.shape
+    npp = P.shape[1]
+    nt = mid.shape[1]
+    out = np.empty((r, nf, npp))
+    for i in range(r):
+        for f in range(nf):
+            for p in range(npp):
+                period = P[i, p]
+                best = np.inf
+                for k in range(nt):
+                    if have[i, k]:
+                        x = (mid[i, k] - phi[i, f]) / period
+                        margin = half[i, k] - np.abs(x - np.rint(x)) * period
+                        if margin < best:
+                            best = margin
+                out[i, f, p] = best
+    return out

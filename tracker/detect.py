@@ -301,6 +301,50 @@ def _blob_sums(idx, x, y, value, level, width, split_area, split_level):
     return out
 
 
+@njit(cache=True)
+def _blobs(image, level_px, pts, split_area, split_level, min_area, max_area, min_flux):
+    """The blobs of the pixels ``pts`` (k, 2) [x, y] of ``image`` above ``level_px``, in the
+    order ``cv2.findNonZero`` gives them: (uv (m, 2), area (m,) int64, flux (m,), cov (m, 3))
+    of the components and cores (:func:`_blob_sums`) with ``min_area`` <= area <= ``max_area``
+    and flux >= ``min_flux`` (:class:`Blobs`)."""
+    k = pts.shape[0]
+    width = image.shape[1]
+    x = np.empty(k, np.int64)
+    y = np.empty(k, np.int64)
+    idx = np.empty(k, np.int64)
+    value = np.empty(k)
+    level = np.empty(k)
+    for i in range(k):
+        xi, yi = pts[i, 0], pts[i, 1]
+        x[i], y[i] = xi, yi
+        idx[i] = yi * width + xi
+        value[i] = image[yi, xi]
+        level[i] = level_px[yi, xi]
+    stats = _blob_sums(idx, x, y, value, level, width, split_area, split_level)
+    m = 0
+    for j in range(stats.shape[0]):
+        a, f = stats[j, 0], stats[j, 1]
+        if a >= min_area and a <= max_area and f >= min_flux:
+            m += 1
+    uv = np.empty((m, 2))
+    area = np.empty(m, np.int64)
+    flux = np.empty(m)
+    cov = np.empty((m, 3))
+    n = 0
+    for j in range(stats.shape[0]):
+        a, f = stats[j, 0], stats[j, 1]
+        if a >= min_area and a <= max_area and f >= min_flux:
+            u, v = stats[j, 2] / f, stats[j, 3] / f
+            uv[n, 0], uv[n, 1] = u, v
+            area[n] = np.int64(a)
+            flux[n] = f
+            cov[n, 0] = stats[j, 4] / f - u * u
+            cov[n, 1] = stats[j, 5] / f - v * v
+            cov[n, 2] = stats[j, 6] / f - u * v
+            n += 1
+    return uv, area, flux, cov
+
+
 def detect_with_background(image: np.ndarray, bg: np.ndarray, cfg: DetectorConfig) -> Blobs:
     """Blobs of ``image`` (h, w) uint8 over the background cells ``bg``
     (:func:`estimate_background`)."""
@@ -310,23 +354,21 @@ def detect_with_background(image: np.ndarray, bg: np.ndarray, cfg: DetectorConfi
 def detect_with_level(image: np.ndarray, level_px: np.ndarray, cfg: DetectorConfig) -> Blobs:
     """Blobs of ``image`` (h, w) uint8 whose pixels exceed ``level_px`` (h, w) uint8
     (:func:`level_map`)."""
-    w = image.shape[1]
     binary = cv2.compare(image, level_px, cv2.CMP_GT)
-    pts = cv2.findNonZero(binary)
+    pts = cv2.findNonZero(binary)  # (k, 1, 2) int32 [x, y], row by row
     if pts is None:
         return empty_blobs()
-    xy = pts.reshape(-1, 2).astype(np.int64)
-    x, y = xy[:, 0], xy[:, 1]
-    idx = y * w + x  # findNonZero scans row by row: already sorted
-    value = image[y, x].astype(np.float64)
-    level = level_px[y, x].astype(np.float64)
-    stats = _blob_sums(idx, x, y, value, level, w, cfg.split_area, cfg.split_level)
-    area, flux, sx, sy, sxx, syy, sxy = stats.T
-    ok = (area >= cfg.min_area) & (area <= cfg.max_area) & (flux >= cfg.min_flux)
-    f = flux[ok]
-    u, v = sx[ok] / f, sy[ok] / f
-    cov = np.stack([sxx[ok] / f - u * u, syy[ok] / f - v * v, sxy[ok] / f - u * v], axis=1)
-    return Blobs(np.stack([u, v], axis=1), area[ok].astype(np.int64), f, cov)
+    uv, area, flux, cov = _blobs(
+        image,
+        level_px,
+        pts.reshape(-1, 2),
+        cfg.split_area,
+        cfg.split_level,
+        cfg.min_area,
+        cfg.max_area,
+        cfg.min_flux,
+    )
+    return Blobs(uv, area, flux, cov)
 
 
 def detect_blobs(image: np.ndarray, config: DetectorConfig | None = None) -> Blobs:
