@@ -389,32 +389,23 @@ class CodeDecoder:
     def _label(self, rows: np.ndarray, cols: np.ndarray) -> None:
         """Put the samples of ``rows`` at ring columns ``cols`` into their bits (current clock).
         A bit keeps its samples once labelled: later clock corrections do not re-bin the past."""
-        t = self.stamps[cols]  # (c,)
-        S = self.samples[np.ix_(rows, cols)]  # (r, c)
-        offs = (t[None, :] - self.phase[rows, None]) / self.period[rows, None]
-        ok = np.isfinite(offs) & (S >= 0)
-        offs = np.where(ok, offs, 0.0)
-        fl = np.floor(offs)
-        frac = offs - fl
-        # far from the last transition the clock is extrapolated: an unknown drift (up to
-        # max_drift) widens the band around a boundary where a sample is not trusted
-        newest = self.trans_b[rows, (self.trans_ptr[rows] - 1) % self.NT]
-        since = np.maximum(t[None, :] - newest[:, None], 0.0) / self.period[rows, None]
-        central = np.maximum(self.cfg.central - self.cfg.max_drift * since, 0.25)
-        ok &= np.abs(frac - 0.5) < np.nan_to_num(central, nan=self.cfg.central)
-        if not np.any(ok):
-            return
-        ri, ci = np.nonzero(ok)
-        slot = rows[ri]
-        K = self.k0[slot] + fl[ri, ci].astype(np.int64)
-        cell = K % self.WB
-        stale = self.bit_tag[slot, cell] != K
-        self.bit_on[slot[stale], cell[stale]] = 0
-        self.bit_off[slot[stale], cell[stale]] = 0
-        self.bit_tag[slot[stale], cell[stale]] = K[stale]
-        v = S[ri, ci]
-        np.add.at(self.bit_on, (slot[v == 1], cell[v == 1]), 1)
-        np.add.at(self.bit_off, (slot[v == 0], cell[v == 0]), 1)
+        _label_samples(
+            rows,
+            cols,
+            self.stamps,
+            self.samples,
+            self.phase,
+            self.period,
+            self.k0,
+            self.trans_b,
+            self.trans_ptr,
+            self.WB,
+            self.cfg.central,
+            self.cfg.max_drift,
+            self.bit_on,
+            self.bit_off,
+            self.bit_tag,
+        )
 
     def _evaluate(self, rows: np.ndarray, fresh: np.ndarray) -> None:
         cfg = self.cfg
@@ -652,3 +643,46 @@ def _clock_scores(
                             best = margin
                 out[i, f, p] = best
     return out
+
+
+@njit(cache=True)
+def _label_samples(
+    rows, cols, stamps, samples, phase, period, k0, trans_b, trans_ptr, WB, central, max_drift,
+    bit_on, bit_off, bit_tag,
+):  # fmt: skip
+    """CodeDecoder._label compiled: the samples of slots ``rows`` at ring columns ``cols`` put
+    into their bits (``bit_on``/``bit_off`` counts, ``bit_tag`` the bit index in each cell)."""
+    nt = trans_b.shape[1]
+    for a in range(rows.size):
+        s = rows[a]
+        newest = trans_b[s, (trans_ptr[s] - 1) % nt]
+        for b in range(cols.size):
+            c = cols[b]
+            t = stamps[c]
+            v = samples[s, c]
+            offs = (t - phase[s]) / period[s]
+            if not np.isfinite(offs) or v < 0:
+                continue
+            fl = np.floor(offs)
+            frac = offs - fl
+            # far from the last transition the clock is extrapolated: an unknown drift (up to
+            # max_drift) widens the band around a boundary where a sample is not trusted
+            band = central
+            ago = t - newest
+            if ago < 0.0:
+                ago = 0.0
+            since = ago / period[s]
+            if since == since:  # not NaN: the slot has seen a transition
+                band = max(central - max_drift * since, 0.25)
+            if not abs(frac - 0.5) < band:
+                continue
+            K = k0[s] + np.int64(fl)
+            cell = K % WB
+            if bit_tag[s, cell] != K:
+                bit_on[s, cell] = 0
+                bit_off[s, cell] = 0
+                bit_tag[s, cell] = K
+            if v == 1:
+                bit_on[s, cell] += 1
+            elif v == 0:
+                bit_off[s, cell] += 1

@@ -23,8 +23,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.optimize import linear_sum_assignment
-from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,113 @@ def _no_pairs() -> Pairs:
     return Pairs(np.zeros((0, 2), np.int64), np.zeros((0, 2)), np.zeros(0), i, i, i, i, b, b, b)
 
 
+@njit(cache=True)
+def _cell_lists(xy, size):
+    """A uniform grid of ``size`` m cells over the points ``xy`` (m, 2): (cell x, cell y per
+    point, grid width, height, first point per cell (-1 none), next point in the same cell)."""
+    m = xy.shape[0]
+    x0, y0 = xy[0, 0], xy[0, 1]
+    x1, y1 = x0, y0
+    for i in range(m):
+        x0, x1 = min(x0, xy[i, 0]), max(x1, xy[i, 0])
+        y0, y1 = min(y0, xy[i, 1]), max(y1, xy[i, 1])
+    # a few blobs far out (reflections off the arena) must not make a huge grid
+    while ((x1 - x0) / size + 1) * ((y1 - y0) / size + 1) > 4 * m + 4096:
+        size *= 2.0
+    gw = int((x1 - x0) / size) + 1
+    gh = int((y1 - y0) / size) + 1
+    cx = np.empty(m, np.int64)
+    cy = np.empty(m, np.int64)
+    head = np.full(gw * gh, -1, np.int64)
+    nxt = np.full(m, -1, np.int64)
+    for i in range(m - 1, -1, -1):
+        cx[i] = min(int((xy[i, 0] - x0) / size), gw - 1)
+        cy[i] = min(int((xy[i, 1] - y0) / size), gh - 1)
+        c = cy[i] * gw + cx[i]
+        nxt[i] = head[c]
+        head[c] = i
+    return cx, cy, gw, gh, head, nxt, x0, y0, size
+
+
+@njit(cache=True)
+def _nearest(px, py, xy, tol, cx0, cy0, gw, gh, head, nxt, x0, y0, size):
+    """Index of the point of ``xy`` nearest to (px, py) within ``tol`` (<= the cell size), -1
+    if none."""
+    best, best_d2 = -1, tol * tol
+    ci = int(np.floor((px - x0) / size))
+    cj = int(np.floor((py - y0) / size))
+    for gy in range(max(cj - 1, 0), min(cj + 2, gh)):
+        for gx in range(max(ci - 1, 0), min(ci + 2, gw)):
+            j = head[gy * gw + gx]
+            while j >= 0:
+                dx, dy = xy[j, 0] - px, xy[j, 1] - py
+                d2 = dx * dx + dy * dy
+                if d2 <= best_d2 and (best < 0 or d2 < best_d2 or j < best):
+                    best, best_d2 = j, d2
+                j = nxt[j]
+    return best
+
+
+@njit(cache=True)
+def _pair_search(xy, spacing, tolerance, c_offset, c_tolerance):
+    """The R/F candidates among the blobs ``xy`` (m, 2) m (:func:`find_pairs`): ends (k, 2)
+    int64 (a < b, sorted), midpoints (k, 2), axis a -> b (k,), the places C would be at
+    (2k, 2: beside a for every pair, then beside b) and the blob nearest each place within
+    ``c_tolerance`` (2k,), -1 none. A uniform grid of cells one pair length wide."""
+    m = xy.shape[0]
+    reach = spacing + tolerance
+    cx, cy, gw, gh, head, nxt, x0, y0, size = _cell_lists(xy, reach)
+    ea = np.empty(8 * m + 8, np.int64)
+    eb = np.empty(8 * m + 8, np.int64)
+    k = 0
+    for i in range(m):
+        start = k
+        for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, gh)):
+            for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, gw)):
+                j = head[gy * gw + gx]
+                while j >= 0:
+                    if j > i:
+                        dx, dy = xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1]
+                        d = np.sqrt(dx * dx + dy * dy)
+                        if d <= reach and abs(d - spacing) <= tolerance:
+                            if k == ea.size:
+                                ea = np.concatenate((ea, np.empty(ea.size, np.int64)))
+                                eb = np.concatenate((eb, np.empty(eb.size, np.int64)))
+                            ea[k], eb[k] = i, j
+                            k += 1
+                    j = nxt[j]
+        # this blob's partners in ascending order (insertion sort: a handful)
+        for p in range(start + 1, k):
+            v = eb[p]
+            q = p - 1
+            while q >= start and eb[q] > v:
+                eb[q + 1] = eb[q]
+                q -= 1
+            eb[q + 1] = v
+    ends = np.empty((k, 2), np.int64)
+    mid = np.empty((k, 2))
+    axis = np.empty(k)
+    expect = np.empty((2 * k, 2))
+    idx = np.empty(2 * k, np.int64)
+    for p in range(k):
+        i, j = ea[p], eb[p]
+        ends[p, 0], ends[p, 1] = i, j
+        ax, ay, bx, by = xy[i, 0], xy[i, 1], xy[j, 0], xy[j, 1]
+        dx, dy = bx - ax, by - ay
+        d = np.sqrt(dx * dx + dy * dy)
+        ux, uy = dx / d, dy / d
+        # C beside a when a is R (left of a->b), beside b when b is R (right of a->b)
+        expect[p, 0], expect[p, 1] = ax + c_offset * -uy, ay + c_offset * ux
+        expect[k + p, 0], expect[k + p, 1] = bx - c_offset * -uy, by - c_offset * ux
+        mid[p, 0], mid[p, 1] = 0.5 * (ax + bx), 0.5 * (ay + by)
+        axis[p] = np.arctan2(uy, ux)
+    for p in range(2 * k):
+        idx[p] = _nearest(
+            expect[p, 0], expect[p, 1], xy, c_tolerance, cx, cy, gw, gh, head, nxt, x0, y0, size
+        )
+    return ends, mid, axis, expect, idx
+
+
 def find_pairs(
     xy: np.ndarray,
     cfg: TrackConfig,
@@ -100,23 +207,17 @@ def find_pairs(
     if m < 2:
         return _no_pairs()
     hot = np.zeros(m, bool) if hot is None else np.asarray(hot, bool)
-    tree = cKDTree(xy)
-    ends = tree.query_pairs(cfg.led_spacing + cfg.spacing_tolerance, output_type="ndarray")
+    ends, mid, axis, expect, idx = _pair_search(
+        np.ascontiguousarray(xy, dtype=np.float64),
+        cfg.led_spacing,
+        cfg.spacing_tolerance,
+        cfg.c_offset,
+        cfg.c_tolerance,
+    )
     if ends.shape[0] == 0:
         return _no_pairs()
-    a, b = xy[ends[:, 0]], xy[ends[:, 1]]
-    d = np.linalg.norm(b - a, axis=1)
-    keep = np.abs(d - cfg.led_spacing) <= cfg.spacing_tolerance
-    ends, a, b, d = ends[keep], a[keep], b[keep], d[keep]
-    if ends.shape[0] == 0:
-        return _no_pairs()
-    u = (b - a) / d[:, None]
-    left = np.stack([-u[:, 1], u[:, 0]], axis=1)
-    # C beside a when a is R (left of a->b), beside b when b is R (left of b->a = right of a->b)
-    expect = np.concatenate([a + cfg.c_offset * left, b - cfg.c_offset * left])
-    dist, idx = tree.query(expect, distance_upper_bound=cfg.c_tolerance)
     k = ends.shape[0]
-    found = np.isfinite(dist)
+    found = idx >= 0
     idx = np.where(found, idx, 0)
     on_hot = found & hot[idx]
     if in_hot_zone is not None:
@@ -127,10 +228,9 @@ def find_pairs(
     c_b = np.where(at_b, idx[k:], -1).astype(np.int64)
     c_side = np.where(at_a & ~at_b, 1, np.where(at_b & ~at_a, -1, 0)).astype(np.int64)
     c_blob = np.where(c_side == 1, c_a, np.where(c_side == -1, c_b, -1)).astype(np.int64)
-    axis = np.arctan2(u[:, 1], u[:, 0])
     return Pairs(
-        ends.astype(np.int64),
-        0.5 * (a + b),
+        ends,
+        mid,
         axis,
         c_side,
         c_blob,
@@ -139,6 +239,59 @@ def find_pairs(
         on_hot[:k],
         on_hot[k:],
         hot[ends].any(axis=1),
+    )
+
+
+@njit(cache=True)
+def _gate_edges(pred, gate, mid):
+    """The (track, pair) edges within the gate: rows, cols (e,) int64 and distances (e,) m, of
+    predicted track positions ``pred`` (n, 2) with gates ``gate`` (n,) and pair midpoints
+    ``mid`` (k, 2); plus each row's and each column's edge count."""
+    n, k = pred.shape[0], mid.shape[0]
+    rows = np.empty(n * k, np.int64)
+    cols = np.empty(n * k, np.int64)
+    dist = np.empty(n * k)
+    per_row = np.zeros(n, np.int64)
+    per_col = np.zeros(k, np.int64)
+    e = 0
+    for i in range(n):
+        for j in range(k):
+            dx, dy = pred[i, 0] - mid[j, 0], pred[i, 1] - mid[j, 1]
+            d = np.sqrt(dx * dx + dy * dy)
+            if d <= gate[i]:
+                rows[e], cols[e], dist[e] = i, j, d
+                per_row[i] += 1
+                per_col[j] += 1
+                e += 1
+    return rows[:e], cols[:e], dist[:e], per_row, per_col
+
+
+def _assign(
+    pred: np.ndarray, gate: np.ndarray, mid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Optimal assignment of pairs (midpoints ``mid`` (k, 2) m) to tracks (predicted at
+    ``pred`` (n, 2) m, gates ``gate`` (n,) m): the most matches within the gates, then the
+    smallest summed distance. (rows, cols, distances) of the matches. Robots are far apart
+    next to the gates, so most tracks have one pair in reach and that pair no other track:
+    those are matched directly; ``linear_sum_assignment`` solves the few contested ones (the
+    dense problem restricted to the tracks and pairs with an edge has the same optimum)."""
+    rows, cols, dist, per_row, per_col = _gate_edges(pred, gate, mid)
+    alone = (per_row[rows] == 1) & (per_col[cols] == 1)
+    if alone.all():
+        return rows, cols, dist
+    r_sub = np.unique(rows[~alone])
+    c_sub = np.unique(cols[~alone])
+    big = 1e6
+    cost = np.full((r_sub.size, c_sub.size), big)
+    hard = ~alone
+    cost[np.searchsorted(r_sub, rows[hard]), np.searchsorted(c_sub, cols[hard])] = dist[hard]
+    ri, ci = linear_sum_assignment(cost)
+    ok = cost[ri, ci] < big
+    ri, ci = ri[ok], ci[ok]
+    return (
+        np.concatenate([rows[alone], r_sub[ri]]),
+        np.concatenate([cols[alone], c_sub[ci]]),
+        np.concatenate([dist[alone], cost[ri, ci]]),
     )
 
 
@@ -210,14 +363,9 @@ class TrackManager:
         matched_pairs = np.zeros(len(pairs), dtype=bool)
         if live.size and len(pairs):
             gate = np.minimum(cfg.gate + cfg.gate_speed * (t - self.t_seen[live]), cfg.max_gate)
-            cost = np.linalg.norm(pred_pos[live, None, :] - pairs.mid[None, :, :], axis=2)
-            feasible = cost <= gate[:, None]
-            big = 1e6
-            rows, cols = linear_sum_assignment(np.where(feasible, cost, big))
-            ok = feasible[rows, cols]
-            rows, cols = rows[ok], cols[ok]
+            rows, cols, cost = _assign(pred_pos[live], gate, pairs.mid)
             # two tracks must not share a blob (a reflection next to a robot): keep the closer
-            order = np.argsort(cost[rows, cols])
+            order = np.argsort(cost)
             rows, cols = rows[order], cols[order]
             blobs_used = pairs.ends[cols].ravel()
             if np.unique(blobs_used).size < blobs_used.size:  # rare: resolve in cost order
