@@ -167,6 +167,7 @@ class HotSpots:
             hit = np.zeros(pts.shape[0], dtype=bool)
             j = np.zeros(pts.shape[0], dtype=np.int64)
         js = j[hit]
+        zones_changed = False  # the zones change only with the set of learned spots
         if js.size:
             # a spot seen again: count the frame (once), follow it slowly
             uniq, first = np.unique(js, return_index=True)
@@ -179,6 +180,7 @@ class HotSpots:
             self.frames[uniq] += 1
             self.last[uniq] = t
             restart = uniq[reset[src]]
+            zones_changed |= bool(self.learned[restart].any())
             self.first[restart] = t
             self.frames[restart] = 1
             self.learned[restart] = False
@@ -196,11 +198,14 @@ class HotSpots:
         times = np.asarray(self._frame_times)
         frames_in = len(times) - np.searchsorted(times, self.first)
         steady = (span >= cfg.learn_time) & (self.frames >= cfg.presence * frames_in)
+        zones_changed |= bool((steady & ~self.learned).any())
         self.learned |= steady
         keep = t - self.last <= cfg.forget_time
         if keep.sum() > cfg.max_spots:
             keep &= self.last >= np.sort(self.last)[-cfg.max_spots]
         if not keep.all():
+            zones_changed |= bool((self.learned & ~keep).any())
             for name in ("xy", "cov", "first", "last", "frames", "learned"):
                 setattr(self, name, getattr(self, name)[keep])
-        self._zones()
+        if zones_changed:  # learned spots stay put: their zones are unchanged otherwise
+            self._zones()

@@ -295,6 +295,26 @@ def _assign(
     )
 
 
+@njit(cache=True)
+def _predict(pos, vel, theta, omega, t_seen, t):
+    """TrackManager.predict compiled: positions (n, 2) and unwrapped headings (n,) at ``t``."""
+    n = pos.shape[0]
+    out = np.empty((n, 2))
+    heading = np.empty(n)
+    for i in range(n):
+        dt = t - t_seen[i]
+        speed = vel[i, 0] * np.cos(theta[i]) + vel[i, 1] * np.sin(theta[i])
+        half = 0.5 * omega[i] * dt
+        x = half / np.pi
+        y = np.pi * (x if x != 0.0 else 1.0e-20)  # numpy's sinc
+        chord = speed * dt * (np.sin(y) / y)
+        d = theta[i] + half
+        out[i, 0] = pos[i, 0] + chord * np.cos(d)
+        out[i, 1] = pos[i, 1] + chord * np.sin(d)
+        heading[i] = theta[i] + omega[i] * dt
+    return out, heading
+
+
 class TrackManager:
     """Slots of tracks: position (m), velocity (m/s), heading (rad), turn rate (rad/s), last-seen
     time (s). See the module docstring for one frame's steps."""
@@ -328,13 +348,8 @@ class TrackManager:
         """(capacity, 2) positions and (capacity,) headings of all slots predicted to time t:
         the robot drives along its heading (differential drive) at its current speed and turn
         rate, i.e. along a circular arc (exact chord: v dt sinc(w dt / 2) at theta + w dt / 2)."""
-        dt = t - self.t_seen
-        speed = self.vel[:, 0] * np.cos(self.theta) + self.vel[:, 1] * np.sin(self.theta)
-        half = 0.5 * self.omega * dt
-        chord = speed * dt * np.sinc(half / np.pi)
-        d = self.theta + half
-        pos = self.pos + chord[:, None] * np.stack([np.cos(d), np.sin(d)], axis=1)
-        return pos, wrap_angle(self.theta + self.omega * dt)
+        pos, theta = _predict(self.pos, self.vel, self.theta, self.omega, self.t_seen, t)
+        return pos, wrap_angle(theta)
 
     def step(
         self,
