@@ -15,7 +15,8 @@ beside one of them, and every codeword lights C at least every 4 bits, so those 
 strays long enough (any blob at the end of such a pair restarts its count). A hot spot not seen
 for ``forget_time`` is forgotten (the lamp was switched off, a robot parked on it).
 
-All positions in arena metres; vectorised over blobs and spots (a k-d tree per frame).
+All positions in arena metres; vectorised over blobs and spots (a compiled grid search per
+frame, ``tracker.grid``).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from tracker.grid import nearest_within
 
 
 @dataclass(frozen=True)
@@ -161,8 +163,8 @@ class HotSpots:
         reset = robot_end[stray]
         k = self.xy.shape[0]
         if pts.shape[0] and k:
-            d, j = cKDTree(self.xy).query(pts, distance_upper_bound=cfg.radius)
-            hit = np.isfinite(d)
+            j = nearest_within(self.xy, np.ascontiguousarray(pts), cfg.radius)
+            hit = j >= 0
         else:
             hit = np.zeros(pts.shape[0], dtype=bool)
             j = np.zeros(pts.shape[0], dtype=np.int64)

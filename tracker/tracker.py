@@ -242,11 +242,16 @@ class Tracker:
         sel = np.flatnonzero(which)
         if sel.size == 0:
             return out
-        J = self._jacobian
-        c = blobs.cov[sel]
-        S = np.stack([np.stack([c[:, 0], c[:, 2]], 1), np.stack([c[:, 2], c[:, 1]], 1)], 1)
-        A = J @ S @ J.T
-        out[sel] = np.stack([A[:, 0, 0], A[:, 1, 1], A[:, 0, 1]], axis=1)
+        (a, b), (c, d) = self._jacobian
+        # J S J^T for S = [[uu, uv], [uv, vv]], written out: one small product per blob
+        M = np.array(
+            [
+                [a * a, b * b, 2 * a * b],
+                [c * c, d * d, 2 * c * d],
+                [a * c, b * d, a * d + b * c],
+            ]
+        )
+        out[sel] = blobs.cov[sel] @ M.T
         return out
 
     def _to_arena(self, uv: np.ndarray) -> np.ndarray:

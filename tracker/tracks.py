@@ -26,6 +26,8 @@ import numpy as np
 from numba import njit
 from scipy.optimize import linear_sum_assignment
 
+from tracker.grid import cell_lists, nearest_in_cells
+
 
 @dataclass(frozen=True)
 class TrackConfig:
@@ -88,53 +90,6 @@ def _no_pairs() -> Pairs:
 
 
 @njit(cache=True)
-def _cell_lists(xy, size):
-    """A uniform grid of ``size`` m cells over the points ``xy`` (m, 2): (cell x, cell y per
-    point, grid width, height, first point per cell (-1 none), next point in the same cell)."""
-    m = xy.shape[0]
-    x0, y0 = xy[0, 0], xy[0, 1]
-    x1, y1 = x0, y0
-    for i in range(m):
-        x0, x1 = min(x0, xy[i, 0]), max(x1, xy[i, 0])
-        y0, y1 = min(y0, xy[i, 1]), max(y1, xy[i, 1])
-    # a few blobs far out (reflections off the arena) must not make a huge grid
-    while ((x1 - x0) / size + 1) * ((y1 - y0) / size + 1) > 4 * m + 4096:
-        size *= 2.0
-    gw = int((x1 - x0) / size) + 1
-    gh = int((y1 - y0) / size) + 1
-    cx = np.empty(m, np.int64)
-    cy = np.empty(m, np.int64)
-    head = np.full(gw * gh, -1, np.int64)
-    nxt = np.full(m, -1, np.int64)
-    for i in range(m - 1, -1, -1):
-        cx[i] = min(int((xy[i, 0] - x0) / size), gw - 1)
-        cy[i] = min(int((xy[i, 1] - y0) / size), gh - 1)
-        c = cy[i] * gw + cx[i]
-        nxt[i] = head[c]
-        head[c] = i
-    return cx, cy, gw, gh, head, nxt, x0, y0, size
-
-
-@njit(cache=True)
-def _nearest(px, py, xy, tol, cx0, cy0, gw, gh, head, nxt, x0, y0, size):
-    """Index of the point of ``xy`` nearest to (px, py) within ``tol`` (<= the cell size), -1
-    if none."""
-    best, best_d2 = -1, tol * tol
-    ci = int(np.floor((px - x0) / size))
-    cj = int(np.floor((py - y0) / size))
-    for gy in range(max(cj - 1, 0), min(cj + 2, gh)):
-        for gx in range(max(ci - 1, 0), min(ci + 2, gw)):
-            j = head[gy * gw + gx]
-            while j >= 0:
-                dx, dy = xy[j, 0] - px, xy[j, 1] - py
-                d2 = dx * dx + dy * dy
-                if d2 <= best_d2 and (best < 0 or d2 < best_d2 or j < best):
-                    best, best_d2 = j, d2
-                j = nxt[j]
-    return best
-
-
-@njit(cache=True)
 def _pair_search(xy, spacing, tolerance, c_offset, c_tolerance):
     """The R/F candidates among the blobs ``xy`` (m, 2) m (:func:`find_pairs`): ends (k, 2)
     int64 (a < b, sorted), midpoints (k, 2), axis a -> b (k,), the places C would be at
@@ -142,7 +97,7 @@ def _pair_search(xy, spacing, tolerance, c_offset, c_tolerance):
     ``c_tolerance`` (2k,), -1 none. A uniform grid of cells one pair length wide."""
     m = xy.shape[0]
     reach = spacing + tolerance
-    cx, cy, gw, gh, head, nxt, x0, y0, size = _cell_lists(xy, reach)
+    cx, cy, gw, gh, head, nxt, x0, y0, size = cell_lists(xy, reach)
     ea = np.empty(8 * m + 8, np.int64)
     eb = np.empty(8 * m + 8, np.int64)
     k = 0
@@ -188,7 +143,7 @@ def _pair_search(xy, spacing, tolerance, c_offset, c_tolerance):
         mid[p, 0], mid[p, 1] = 0.5 * (ax + bx), 0.5 * (ay + by)
         axis[p] = np.arctan2(uy, ux)
     for p in range(2 * k):
-        idx[p] = _nearest(
+        idx[p] = nearest_in_cells(
             expect[p, 0], expect[p, 1], xy, c_tolerance, cx, cy, gw, gh, head, nxt, x0, y0, size
         )
     return ends, mid, axis, expect, idx
