@@ -3,10 +3,13 @@ simulated camera's ms per frame.
 
 Frames are rendered by ``simrobots.camera.SimCamera`` from robots moving on smooth curves
 (:func:`fleet_trajectories`), with the realistic camera profile (``frame_ms``, the headline) and
-the ideal one (``frame_ms_ideal``); rendering is outside the timed region; OpenCV runs
-single-threaded (``cv2.setNumThreads(1)``) while timing. ``render_ms`` times the renderer itself,
-ideal (fresh noise, and with the noise bank the simulator uses) against realistic, in the same
-run: medians and their ratio.
+the ideal one (``frame_ms_ideal``), 10, 50 and 100 robots; rendering is outside the timed
+region; OpenCV runs single-threaded (``cv2.setNumThreads(1)``) while timing. Each row gives the
+median wall time per frame (``median_ms``, the figure the aim is about, beside it as
+``aim_ms``) and the median CPU time of the calling thread (``cpu_median_ms``: on a shared,
+loaded machine the wall time also counts the time other processes held the core).
+``render_ms`` times the renderer itself, ideal (fresh noise, and with the noise bank the
+simulator uses) against realistic, in the same run: medians and their ratio.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ import time
 from typing import Any
 
 import numpy as np
+
+AIM_MS = 5.0  # ms per frame at 100 robots, realistic frames (the tracker's speed bar)
 
 
 def fleet_trajectories(
@@ -132,7 +137,7 @@ def frame_time(
     import cv2
 
     cam, tracker, t, poses = _setup(n, seed, profile)
-    times = []
+    times, cpu = [], []
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
@@ -140,18 +145,21 @@ def frame_time(
             frame = cam.capture(poses[k], t[k], k)
             if frame is None:  # a dropped frame never reaches the tracker
                 continue
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             out = tracker.process(frame)
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.thread_time() - c0
             if k >= warmup:
                 times.append(dt)
+                cpu.append(dc)
     finally:
         cv2.setNumThreads(threads)
     return {
         "robots": n,
         "camera": profile,
         "median_ms": round(1e3 * float(np.median(times)), 3),
+        "aim_ms": AIM_MS,
         "p90_ms": round(1e3 * float(np.percentile(times, 90)), 3),
+        "cpu_median_ms": round(1e3 * float(np.median(cpu)), 3),
         "frames": len(times),
         "warmup_frames": warmup,
         "locked_at_end": int(out.locked.sum()),
@@ -216,12 +224,14 @@ def render_time(n: int, frames: int, seed: int = 0) -> dict[str, Any]:
 
 def run(quick: bool) -> dict[str, Any]:
     """The tracker's figures for ``swarmstage bench``."""
-    warmup, frames = (3, 5) if quick else (60, 60)
+    warmup, frames = (3, 5) if quick else (60, 200)
+    realistic = [frame_time(n, warmup, frames) for n in (10, 50, 100)]
     report: dict[str, Any] = {
-        "frame_ms": [frame_time(n, warmup, frames) for n in (10, 50, 100)],
-        "frame_ms_ideal": [frame_time(n, warmup, frames, profile="ideal") for n in (10, 100)],
-        "aim": "<= 5 ms per 1280x1024 frame at 100 robots, realistic frames, one thread, "
-        "frame decode excluded",
+        "frame_ms": realistic,
+        "frame_ms_ideal": [frame_time(n, warmup, frames, profile="ideal") for n in (10, 50, 100)],
+        "aim": f"<= {AIM_MS:g} ms per 1280x1024 frame at 100 robots, realistic frames, one "
+        "thread, frame decode excluded",
+        "aim_met": bool(realistic[-1]["median_ms"] <= AIM_MS),
         "cold_start_lock": [lock_time(10, 90)] + ([] if quick else [lock_time(100, 150)]),
         "render_ms": [render_time(n, 3 if quick else 30) for n in (10, 50)],
         "render_aim": "realistic within ~2x of the ideal camera with the noise bank",

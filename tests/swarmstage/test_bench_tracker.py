@@ -15,7 +15,11 @@ def test_tracker_bench_quick():
     for r in tr["frame_ms"]:
         assert 0 < r["median_ms"] < 200 and r["frames"] >= 5
         assert r["camera"] == "realistic"
-    assert [r["camera"] for r in tr["frame_ms_ideal"]] == ["ideal", "ideal"]
+    assert [r["camera"] for r in tr["frame_ms_ideal"]] == ["ideal", "ideal", "ideal"]
+    assert [r["robots"] for r in tr["frame_ms_ideal"]] == [10, 50, 100]
+    for r in tr["frame_ms"] + tr["frame_ms_ideal"]:
+        assert r["aim_ms"] == 5.0 and 0 < r["cpu_median_ms"] < 200
+    assert tr["aim_met"] == (tr["frame_ms"][-1]["median_ms"] <= 5.0)
     lock = tr["cold_start_lock"][0]
     assert lock["robots"] == 10 and 0.5 < lock["seconds"] < 3.0 and lock["frames"] > 15
     assert "realistic" in tr["aim"] and "5 ms" in tr["aim"]
