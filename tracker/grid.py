@@ -10,26 +10,31 @@ from numba import njit
 
 @njit(cache=True)
 def cell_lists(xy, size):
-    """A uniform grid of ``size`` m cells over the points ``xy`` (m, 2): (cell x, cell y per
-    point, grid width, height, first point per cell (-1 none), next point in the same cell)."""
+    """A uniform grid of cells at least ``size`` wide (m) over the points ``xy`` (m, 2): (cell
+    x, cell y per point, grid width, height, first point per cell (-1 none), next point in the
+    same cell, the grid's origin x0, y0 and its cell size). A point that is not finite sits in
+    cell 0 and is nobody's neighbour (its distances are NaN)."""
     m = xy.shape[0]
-    x0, y0 = xy[0, 0], xy[0, 1]
-    x1, y1 = x0, y0
+    x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
     for i in range(m):
-        x0, x1 = min(x0, xy[i, 0]), max(x1, xy[i, 0])
-        y0, y1 = min(y0, xy[i, 1]), max(y1, xy[i, 1])
+        if np.isfinite(xy[i, 0]) and np.isfinite(xy[i, 1]):
+            x0, x1 = min(x0, xy[i, 0]), max(x1, xy[i, 0])
+            y0, y1 = min(y0, xy[i, 1]), max(y1, xy[i, 1])
+    if x0 > x1:  # no finite point
+        x0, y0, x1, y1 = 0.0, 0.0, 0.0, 0.0
     # a few blobs far out (reflections off the arena) must not make a huge grid
     while ((x1 - x0) / size + 1) * ((y1 - y0) / size + 1) > 4 * m + 4096:
         size *= 2.0
     gw = int((x1 - x0) / size) + 1
     gh = int((y1 - y0) / size) + 1
-    cx = np.empty(m, np.int64)
-    cy = np.empty(m, np.int64)
+    cx = np.zeros(m, np.int64)
+    cy = np.zeros(m, np.int64)
     head = np.full(gw * gh, -1, np.int64)
     nxt = np.full(m, -1, np.int64)
     for i in range(m - 1, -1, -1):
-        cx[i] = min(int((xy[i, 0] - x0) / size), gw - 1)
-        cy[i] = min(int((xy[i, 1] - y0) / size), gh - 1)
+        if np.isfinite(xy[i, 0]) and np.isfinite(xy[i, 1]):
+            cx[i] = min(int((xy[i, 0] - x0) / size), gw - 1)
+            cy[i] = min(int((xy[i, 1] - y0) / size), gh - 1)
         c = cy[i] * gw + cx[i]
         nxt[i] = head[c]
         head[c] = i
@@ -37,12 +42,15 @@ def cell_lists(xy, size):
 
 
 @njit(cache=True)
-def nearest_in_cells(px, py, xy, tol, cx0, cy0, gw, gh, head, nxt, x0, y0, size):
+def nearest_in_cells(px, py, xy, tol, gw, gh, head, nxt, x0, y0, size):
     """Index of the point of ``xy`` nearest to (px, py) within ``tol`` (<= the cell size), -1
-    if none."""
+    if none; the grid from :func:`cell_lists`."""
+    fx = np.floor((px - x0) / size)
+    fy = np.floor((py - y0) / size)
+    if not (-1.0 <= fx <= gw and -1.0 <= fy <= gh):  # no cell in reach (or not finite)
+        return -1
+    ci, cj = int(fx), int(fy)
     best, best_d2 = -1, tol * tol
-    ci = int(np.floor((px - x0) / size))
-    cj = int(np.floor((py - y0) / size))
     for gy in range(max(cj - 1, 0), min(cj + 2, gh)):
         for gx in range(max(ci - 1, 0), min(ci + 2, gw)):
             j = head[gy * gw + gx]
@@ -62,9 +70,9 @@ def nearest_within(points, query, tol):
     out = np.full(query.shape[0], -1, np.int64)
     if points.shape[0] == 0:
         return out
-    cx, cy, gw, gh, head, nxt, x0, y0, size = cell_lists(points, tol)
+    _, _, gw, gh, head, nxt, x0, y0, size = cell_lists(points, tol)
     for i in range(query.shape[0]):
         px, py = query[i, 0], query[i, 1]
         if np.isfinite(px) and np.isfinite(py):
-            out[i] = nearest_in_cells(px, py, points, tol, cx, cy, gw, gh, head, nxt, x0, y0, size)
+            out[i] = nearest_in_cells(px, py, points, tol, gw, gh, head, nxt, x0, y0, size)
     return out

@@ -144,7 +144,7 @@ def _pair_search(xy, spacing, tolerance, c_offset, c_tolerance):
         axis[p] = np.arctan2(uy, ux)
     for p in range(2 * k):
         idx[p] = nearest_in_cells(
-            expect[p, 0], expect[p, 1], xy, c_tolerance, cx, cy, gw, gh, head, nxt, x0, y0, size
+            expect[p, 0], expect[p, 1], xy, c_tolerance, gw, gh, head, nxt, x0, y0, size
         )
     return ends, mid, axis, expect, idx
 
