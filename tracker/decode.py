@@ -48,6 +48,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -302,10 +303,7 @@ class CodeDecoder:
         hi_p = self.bit_period / (1.0 - cfg.max_drift)
         P = np.clip(self.period[rows, None] * (1.0 + self._period_steps[None, :]), lo_p, hi_p)
         phi = self.phase[rows, None] + self._phase_steps[None, :] * self.period[rows, None]
-        x = (mid[:, None, None, :] - phi[:, :, None, None]) / P[:, None, :, None]  # (r,f,p,T)
-        resid = np.abs(x - np.round(x)) * P[:, None, :, None]
-        margin = np.where(have[:, None, None, :], half[:, None, None, :] - resid, np.inf)
-        score = margin.min(axis=3)  # (r, f, p)
+        score = _clock_scores(mid, half, have, phi, P)  # (r, f, p)
         # ties: keep the previous period, then the previous phase
         tie = np.abs(self._period_steps)[None, :] + 1e-2 * np.abs(self._phase_steps)[:, None]
         score = score - 1e-4 * self.bit_period * tie[None, :, :]
@@ -391,32 +389,23 @@ class CodeDecoder:
     def _label(self, rows: np.ndarray, cols: np.ndarray) -> None:
         """Put the samples of ``rows`` at ring columns ``cols`` into their bits (current clock).
         A bit keeps its samples once labelled: later clock corrections do not re-bin the past."""
-        t = self.stamps[cols]  # (c,)
-        S = self.samples[np.ix_(rows, cols)]  # (r, c)
-        offs = (t[None, :] - self.phase[rows, None]) / self.period[rows, None]
-        ok = np.isfinite(offs) & (S >= 0)
-        offs = np.where(ok, offs, 0.0)
-        fl = np.floor(offs)
-        frac = offs - fl
-        # far from the last transition the clock is extrapolated: an unknown drift (up to
-        # max_drift) widens the band around a boundary where a sample is not trusted
-        newest = self.trans_b[rows, (self.trans_ptr[rows] - 1) % self.NT]
-        since = np.maximum(t[None, :] - newest[:, None], 0.0) / self.period[rows, None]
-        central = np.maximum(self.cfg.central - self.cfg.max_drift * since, 0.25)
-        ok &= np.abs(frac - 0.5) < np.nan_to_num(central, nan=self.cfg.central)
-        if not np.any(ok):
-            return
-        ri, ci = np.nonzero(ok)
-        slot = rows[ri]
-        K = self.k0[slot] + fl[ri, ci].astype(np.int64)
-        cell = K % self.WB
-        stale = self.bit_tag[slot, cell] != K
-        self.bit_on[slot[stale], cell[stale]] = 0
-        self.bit_off[slot[stale], cell[stale]] = 0
-        self.bit_tag[slot[stale], cell[stale]] = K[stale]
-        v = S[ri, ci]
-        np.add.at(self.bit_on, (slot[v == 1], cell[v == 1]), 1)
-        np.add.at(self.bit_off, (slot[v == 0], cell[v == 0]), 1)
+        _label_samples(
+            rows,
+            cols,
+            self.stamps,
+            self.samples,
+            self.phase,
+            self.period,
+            self.k0,
+            self.trans_b,
+            self.trans_ptr,
+            self.WB,
+            self.cfg.central,
+            self.cfg.max_drift,
+            self.bit_on,
+            self.bit_off,
+            self.bit_tag,
+        )
 
     def _evaluate(self, rows: np.ndarray, fresh: np.ndarray) -> None:
         cfg = self.cfg
@@ -627,3 +616,73 @@ _SLOT_FIELDS = (
     "bit_off",
     "bit_tag",
 )
+
+
+@njit(cache=True)
+def _clock_scores(
+    mid: np.ndarray, half: np.ndarray, have: np.ndarray, phi: np.ndarray, P: np.ndarray
+) -> np.ndarray:
+    """(r, f, p) score of every candidate clock: the smallest margin (s) by which a transition's
+    nearest predicted boundary lies inside its interval (``mid`` +- ``half``, (r, T) s; ``have``
+    (r, T) the transitions held), for phases ``phi`` (r, f) s and periods ``P`` (r, p) s.
+    Compiled: the grid is r x f x p x T, a few hundred thousand terms for a large fleet."""
+    r, nf = phi.shape
+    npp = P.shape[1]
+    nt = mid.shape[1]
+    out = np.empty((r, nf, npp))
+    for i in range(r):
+        for f in range(nf):
+            for p in range(npp):
+                period = P[i, p]
+                best = np.inf
+                for k in range(nt):
+                    if have[i, k]:
+                        x = (mid[i, k] - phi[i, f]) / period
+                        margin = half[i, k] - np.abs(x - np.rint(x)) * period
+                        if margin < best:
+                            best = margin
+                out[i, f, p] = best
+    return out
+
+
+@njit(cache=True)
+def _label_samples(
+    rows, cols, stamps, samples, phase, period, k0, trans_b, trans_ptr, WB, central, max_drift,
+    bit_on, bit_off, bit_tag,
+):  # fmt: skip
+    """CodeDecoder._label compiled: the samples of slots ``rows`` at ring columns ``cols`` put
+    into their bits (``bit_on``/``bit_off`` counts, ``bit_tag`` the bit index in each cell)."""
+    nt = trans_b.shape[1]
+    for a in range(rows.size):
+        s = rows[a]
+        newest = trans_b[s, (trans_ptr[s] - 1) % nt]
+        for b in range(cols.size):
+            c = cols[b]
+            t = stamps[c]
+            v = samples[s, c]
+            offs = (t - phase[s]) / period[s]
+            if not np.isfinite(offs) or v < 0:
+                continue
+            fl = np.floor(offs)
+            frac = offs - fl
+            # far from the last transition the clock is extrapolated: an unknown drift (up to
+            # max_drift) widens the band around a boundary where a sample is not trusted
+            band = central
+            ago = t - newest
+            if ago < 0.0:
+                ago = 0.0
+            since = ago / period[s]
+            if since == since:  # not NaN: the slot has seen a transition
+                band = max(central - max_drift * since, 0.25)
+            if not abs(frac - 0.5) < band:
+                continue
+            K = k0[s] + np.int64(fl)
+            cell = K % WB
+            if bit_tag[s, cell] != K:
+                bit_on[s, cell] = 0
+                bit_off[s, cell] = 0
+                bit_tag[s, cell] = K
+            if v == 1:
+                bit_on[s, cell] += 1
+            elif v == 0:
+                bit_off[s, cell] += 1

@@ -15,7 +15,8 @@ beside one of them, and every codeword lights C at least every 4 bits, so those 
 strays long enough (any blob at the end of such a pair restarts its count). A hot spot not seen
 for ``forget_time`` is forgotten (the lamp was switched off, a robot parked on it).
 
-All positions in arena metres; vectorised over blobs and spots (a k-d tree per frame).
+All positions in arena metres; vectorised over blobs and spots (a compiled grid search per
+frame, ``tracker.grid``).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from tracker.grid import nearest_within
 
 
 @dataclass(frozen=True)
@@ -161,12 +163,13 @@ class HotSpots:
         reset = robot_end[stray]
         k = self.xy.shape[0]
         if pts.shape[0] and k:
-            d, j = cKDTree(self.xy).query(pts, distance_upper_bound=cfg.radius)
-            hit = np.isfinite(d)
+            j = nearest_within(self.xy, np.ascontiguousarray(pts), cfg.radius)
+            hit = j >= 0
         else:
             hit = np.zeros(pts.shape[0], dtype=bool)
             j = np.zeros(pts.shape[0], dtype=np.int64)
         js = j[hit]
+        zones_changed = False  # the zones change only with the set of learned spots
         if js.size:
             # a spot seen again: count the frame (once), follow it slowly
             uniq, first = np.unique(js, return_index=True)
@@ -179,6 +182,7 @@ class HotSpots:
             self.frames[uniq] += 1
             self.last[uniq] = t
             restart = uniq[reset[src]]
+            zones_changed |= bool(self.learned[restart].any())
             self.first[restart] = t
             self.frames[restart] = 1
             self.learned[restart] = False
@@ -196,11 +200,14 @@ class HotSpots:
         times = np.asarray(self._frame_times)
         frames_in = len(times) - np.searchsorted(times, self.first)
         steady = (span >= cfg.learn_time) & (self.frames >= cfg.presence * frames_in)
+        zones_changed |= bool((steady & ~self.learned).any())
         self.learned |= steady
         keep = t - self.last <= cfg.forget_time
         if keep.sum() > cfg.max_spots:
             keep &= self.last >= np.sort(self.last)[-cfg.max_spots]
         if not keep.all():
+            zones_changed |= bool((self.learned & ~keep).any())
             for name in ("xy", "cov", "first", "last", "frames", "learned"):
                 setattr(self, name, getattr(self, name)[keep])
-        self._zones()
+        if zones_changed:  # learned spots stay put: their zones are unchanged otherwise
+            self._zones()
