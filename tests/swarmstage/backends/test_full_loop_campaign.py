@@ -74,6 +74,12 @@ def congested_show(kind: str, n: int, rng: np.random.Generator, seed: int = 0) -
             if all(_fits((p,), n, seed) for p in bars):
                 break
             width *= 1.25
+        # goals packed at the minimum spacing along a bar leave no room to manoeuvre: 1.5 x
+        width *= 1.5
+        bars = [
+            P.rectangle((0.0, 0.0), (1.5 * half, width), c, angle=t)
+            for c, t in ((a, angle), (b, cross))
+        ]
         first, second = (bars[0],), (bars[1],)
     elif kind == "ring-to-small-disk":
         radius = 0.1 * half
