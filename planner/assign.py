@@ -18,11 +18,19 @@ way is optimal (linear-programming duality). Every call ends with that certifica
 the full dense cost, O(n^2); should it fail beyond round-off the call falls back to scipy.
 
 Warm start. When the goals are those of the previous call (same count, same positions), the
-previous prices and assignment are kept, every robot whose previous goal still minimises
-c_ij - v_j keeps it, and only the others are re-inserted by shortest augmenting paths, which are
-short because the prices are nearly right. When the goals (or their number) change, the solve is
-cold: column reduction, reduction transfer, two passes of augmenting row reduction, then
-augmenting paths, as in LAPJV.
+previous prices and assignment are kept. Between ticks the robots move ~1 cm: the previous
+assignment usually stays optimal, but its prices do not (a price vector of JV is a vertex of the
+dual polytope, tight on ~n edges, and the crowd's motion shifts the whole dual a little every
+tick: a third of the robots violate it after one tick). So the prices start from the previous
+ones plus 0.9 times their last change (the dual drifts steadily), and are then repaired on a
+sparse candidate graph (each goal's K nearest goals, fixed while the goals are): a
+label-correcting shortest-path pass on the goal graph, O(K) per goal scanned, that lowers prices
+as little as possible and finds the negative cycles where the previous assignment stopped being
+optimal (their robots are freed). Then the dense certificate over all n^2 pairs; a robot that
+still prefers a goal outside its candidates is freed too, and the free robots are re-inserted by
+dense shortest augmenting paths, which are short because the prices are nearly right. When the
+goals (or their number) change, the solve is cold: column reduction, reduction transfer, two
+passes of augmenting row reduction, then augmenting paths, as in LAPJV.
 
 Ties. Where the previous tick's assignment is still optimal it is kept: the difference between
 the new and the previous assignment splits into disjoint cycles of robots, and every cycle on
@@ -38,6 +46,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
 # Relative round-off allowed in the optimality certificate (against the largest |c - v|) and
@@ -45,8 +54,14 @@ from scipy.spatial.distance import cdist
 _CERTIFICATE_TOL = 1e-13
 _TIE_TOL = 1e-12
 _ARR_PASSES = 2  # augmenting row reduction passes of a cold solve (as in LAPJV)
-_REPRICE_VISITS = 8  # relabellings of one goal before the repricing gives up (see _reprice)
-_REPRICE_BUDGET = 4  # row scans of the repricing, in units of n
+_CANDIDATES = 16  # goals a warm repricing considers per robot: its goal's nearest goals
+# A warm solve starts from the previous prices plus this multiple of their last change: the
+# crowd moves steadily, so its dual drifts steadily. The repricing only lowers prices, so a
+# factor >= 1 feeds back (an over-predicted fall is never undone) and < 1 lets the drift die
+# out when the crowd stops. Bench transition at n = 1000, goals scanned per warm tick (median):
+# 2630 (0), 1660 (0.8), 780 (0.9), 420 (1.0), 2560 (1.5); robots at rest afterwards: 245 (0),
+# 13 (0.9), 208 (1.0, the drift never decays).
+_PRICE_EXTRAPOLATION = 0.9
 
 
 def assign_goals(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -109,11 +124,13 @@ class WarmAssignment:
         self._goals: np.ndarray | None = None  # (n, 2) goals of the previous call
         self._x: np.ndarray | None = None  # (n,) int64 goal per robot
         self._v: np.ndarray | None = None  # (n,) float64 price per goal, m^2
+        self._nbr: np.ndarray | None = None  # (n, K) int64 each goal's nearest other goals
+        self._drift: np.ndarray | None = None  # (n,) last warm tick's price change, m^2
         self.stats: SolveStats | None = None
 
     def reset(self) -> None:
         """Forget the previous solution: the next solve is cold."""
-        self._goals = self._x = self._v = None
+        self._goals = self._x = self._v = self._nbr = self._drift = None
 
     def solve(self, positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """(n,) int64 goal index per robot, a permutation of 0..n-1 minimising the sum of
@@ -124,8 +141,17 @@ class WarmAssignment:
             self.reset()
             self.stats = SolveStats(True, 0, 0, 0, 0, 0, 0, 0.0, False)
             return np.zeros(0, dtype=np.int64)
-        px, py = np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1])
-        gx, gy = np.ascontiguousarray(g[:, 0]), np.ascontiguousarray(g[:, 1])
+        # the cost is translation invariant: centre the coordinates on the goals so that the
+        # certificate's expanded form |p|^2 + |g|^2 - 2 p.g loses no digits far from the origin
+        origin = g.mean(axis=0)
+        px, py = (
+            np.ascontiguousarray(p[:, 0] - origin[0]),
+            np.ascontiguousarray(p[:, 1] - origin[1]),
+        )
+        gx, gy = (
+            np.ascontiguousarray(g[:, 0] - origin[0]),
+            np.ascontiguousarray(g[:, 1] - origin[1]),
+        )
         warm = (
             self._goals is not None
             and self._goals.shape == g.shape
@@ -136,10 +162,17 @@ class WarmAssignment:
         if warm:
             assert self._x is not None and self._v is not None
             prev = self._x
-            x, v = prev.copy(), self._v.copy()
+            x, v0 = prev.copy(), self._v.copy()
+            v = v0.copy()
+            if self._drift is not None and self._drift.shape == v.shape:
+                v += _PRICE_EXTRAPOLATION * self._drift
             y = np.empty(n, np.int64)
             y[x] = np.arange(n, dtype=np.int64)
-            violation, reprice, freed, scans = _jv_warm(px, py, gx, gy, x, y, v, second)
+            assert self._nbr is not None
+            tol = _CERTIFICATE_TOL * _cost_scale(px, py, gx, gy, x, v)
+            violation, reprice, freed, scans = _jv_warm(
+                px, py, gx, gy, x, y, v, self._nbr, second, tol
+            )
             paths = freed
         else:
             prev = None
@@ -158,9 +191,13 @@ class WarmAssignment:
             if prev is not None:
                 kept = _keep_ties(px, py, gx, gy, x, y, prev, _TIE_TOL)
                 changed = int(np.count_nonzero(x != prev))
+            if not warm:
+                self._nbr = _candidates(g)
+            v = v - v.mean()  # only differences matter; keep the prices near zero
+            self._drift = v - v0 if warm else None
             self._goals = g.copy()
             self._x = x
-            self._v = v - v.max()  # only differences matter; keep the prices near zero
+            self._v = v
         self.stats = SolveStats(
             not warm,
             int(reprice),
@@ -193,6 +230,20 @@ def _checked(positions: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.n
     return p, g
 
 
+def _candidates(g: np.ndarray) -> np.ndarray:
+    """(n, K) int64: each goal's K = min(_CANDIDATES, n - 1) nearest other goals (the warm
+    repricing's candidate graph; n == 1 gives K = 0)."""
+    n = g.shape[0]
+    k = min(_CANDIDATES, n - 1)
+    if k <= 0:
+        return np.zeros((n, 0), np.int64)
+    _, idx = cKDTree(g).query(g, k + 1)
+    idx = np.asarray(idx, np.int64).reshape(n, k + 1)
+    # drop each goal itself: with duplicate goals it need not come first (or at all)
+    last = np.argsort(idx == np.arange(n)[:, None], axis=1, kind="stable")
+    return np.ascontiguousarray(np.take_along_axis(idx, last, axis=1)[:, :k])
+
+
 def _scipy_assignment(p: np.ndarray, g: np.ndarray) -> np.ndarray:
     rows, cols = linear_sum_assignment(cdist(p, g, "sqeuclidean"))
     out = np.empty(p.shape[0], dtype=np.int64)
@@ -214,25 +265,27 @@ def _c(px, py, gx, gy, i, j):
 
 
 @numba.njit(cache=True)
-def _jv_warm(px, py, gx, gy, x, y, v, second):
+def _jv_warm(px, py, gx, gy, x, y, v, nbr, second, tol):
     """A warm solve from the previous assignment x and prices v (module docstring).
 
-    1. Reprice (:func:`_reprice`): lower prices, as little as possible, so that every robot's
-       previous goal is its best choice again at the new positions; free the robots on the
-       negative cycles found on the way (where the previous assignment stopped being optimal).
-    2. Certify (:func:`_margins`); free robots and robots that still prefer another goal are
-       re-inserted by augmenting paths, and the result is certified again.
-    Returns (largest violation, repricing scans, robots freed, path scans).
+    1. Reprice on the candidate graph (:func:`_sparse_reprice`): lower prices so that every
+       robot's goal is again its best among its goal's nbr (n, K) candidates; free the robots
+       on negative cycles (where the previous assignment stopped being optimal).
+    2. Certify over the full dense cost (:func:`_margins`); robots that still prefer another
+       goal (one outside the candidates) by more than the round-off ``tol`` (m^2) are freed
+       too, and every free robot is re-inserted by a dense augmenting path; then the result is
+       certified again.
+    Returns (largest violation, goals scanned by the repricing, robots freed, path scans).
     """
     n = px.shape[0]
-    reprice_scans = _reprice(px, py, gx, gy, x, y, v)
+    reprice_scans = _sparse_reprice(px, py, gx, gy, x, y, v, nbr)
     worst = _margins(px, py, gx, gy, x, v, second)
     nfree = 0
     scans = 0
-    if worst > 0.0 or np.any(x < 0):
+    if worst > tol or np.any(x < 0):
         free = np.empty(n, np.int64)
         for i in range(n):
-            if x[i] < 0 or second[i] < 0.0:
+            if x[i] < 0 or second[i] < -tol:
                 free[nfree] = i
                 nfree += 1
         for k in range(nfree):
@@ -245,101 +298,126 @@ def _jv_warm(px, py, gx, gy, x, y, v, second):
     return worst, reprice_scans, nfree, scans
 
 
-@numba.njit(cache=True)
-def _reprice(px, py, gx, gy, x, y, v):
-    """Lower prices so that every robot's goal x_i minimises c(i, .) - v again, as little as
-    possible, and free the robots whose goals the previous assignment no longer gets right.
+@numba.njit(cache=True, inline="always")
+def _heap_push(keys, vals, size, key, val):
+    """Push (key, val) on the binary min-heap keys[:size], vals[:size]; returns the new size."""
+    k = size
+    while k > 0:
+        p = (k - 1) >> 1
+        if keys[p] <= key:
+            break
+        keys[k] = keys[p]
+        vals[k] = vals[p]
+        k = p
+    keys[k] = key
+    vals[k] = val
+    return size + 1
 
-    The price changes are shortest-path labels d_j <= 0 with d_l <= c(k, l) - v_l - (c(k, j) -
-    v_j - d_j) for every robot k holding goal j (an edge j -> l of weight r(k, l), the reduced
-    cost at the old prices, negative only where robot k now prefers l). One dense pass sets
-    the labels from the old prices; then the goals whose label dropped are scanned lowest
-    label first (a dense Dijkstra; a goal is scanned again only when a negative edge lowers it
-    after its scan). A cycle in the predecessor graph is a negative cycle: moving its robots
-    one goal along it lowers the total cost, so the previous assignment is no longer optimal
-    there. Its robots are freed (x = -1, for the augmenting paths) and their constraints drop
-    out. Caps (_REPRICE_VISITS scans of a goal, _REPRICE_BUDGET n scans in all) bound the
-    work; whatever violation remains, the certificate finds. Returns the goals scanned."""
+
+@numba.njit(cache=True, inline="always")
+def _heap_pop(keys, vals, size):
+    """Pop the least (key, val) of the heap; returns (key, val, new size)."""
+    key = keys[0]
+    val = vals[0]
+    size -= 1
+    last = keys[size]
+    last_val = vals[size]
+    k = 0
+    while True:
+        c = 2 * k + 1
+        if c >= size:
+            break
+        if c + 1 < size and keys[c + 1] < keys[c]:
+            c += 1
+        if last <= keys[c]:
+            break
+        keys[k] = keys[c]
+        vals[k] = vals[c]
+        k = c
+    keys[k] = last
+    vals[k] = last_val
+    return key, val, size
+
+
+@numba.njit(cache=True)
+def _sparse_reprice(px, py, gx, gy, x, y, v, nbr):
+    """Lower prices so that every robot's goal x_i minimises c(i, l) - v_l again over the
+    candidate goals l in nbr[x_i] (its goal's K nearest goals), as little as possible, and
+    free the robots on the negative cycles found on the way.
+
+    The price changes are shortest-path labels d_j <= 0 on the goal graph: an edge j -> l
+    (l in nbr[j]) of weight r(k, l) = c(k, l) - v_l - (c(k, j) - v_j) for the robot k holding
+    j, the reduced cost at the old prices and the new positions, negative only where robot k
+    now prefers l; d_l <= r(k, l) + d_j keeps l no better than j for k. One pass over the
+    candidate edges sets the first labels; then label-correcting, lowest label first (a binary
+    heap; a goal is scanned again when a negative edge lowers it after its scan). Lowering a
+    scanned goal that is an ancestor of the scanning one in the predecessor tree closes a
+    negative cycle: moving its robots one goal along it would lower the total cost, so the
+    previous assignment is no longer optimal there; its robots are freed (x = -1, for the
+    augmenting paths) and their rows drop out. O(K) per scan; whatever the candidates miss,
+    the dense certificate finds. Returns the goals scanned."""
     n = px.shape[0]
+    k_nb = nbr.shape[1]
     d = np.zeros(n)
     pred = np.full(n, -1, np.int64)
-    for i in range(n):
-        a = x[i]
-        u = _c(px, py, gx, gy, i, a) - v[a]
-        pxi, pyi = px[i], py[i]
-        for j in range(n):  # written as selects, so that it vectorises
-            dx = pxi - gx[j]
-            dy = pyi - gy[j]
-            h = dx * dx + dy * dy - v[j] - u
-            lower = h < d[j]
-            d[j] = h if lower else d[j]
-            pred[j] = a if lower else pred[j]
-    waiting = d < 0.0  # labelled since its last scan
-    visits = np.zeros(n, np.int64)
-    row = np.empty(n)
+    scanned = np.zeros(n, np.bool_)
+    cap = 4 * n * k_nb + n  # pushes beyond it are dropped: the certificate catches the rest
+    keys = np.empty(cap)
+    vals = np.empty(cap, np.int64)
+    size = 0
+    for j in range(n):
+        k = y[j]
+        if k < 0:
+            continue
+        base = _c(px, py, gx, gy, k, j) - v[j]
+        for t in range(k_nb):
+            l = nbr[j, t]
+            h = _c(px, py, gx, gy, k, l) - v[l] - base
+            if h < d[l]:
+                d[l] = h
+                pred[l] = j
+    for l in range(n):
+        if d[l] < 0.0:
+            size = _heap_push(keys, vals, size, d[l], l)
     scans = 0
-    while scans < _REPRICE_BUDGET * n:
-        j = -1
-        low = 0.0
-        for l in range(n):
-            if waiting[l] and d[l] < low:
-                low = d[l]
-                j = l
-        if j < 0:
-            break
-        waiting[j] = False
+    while size > 0:
+        key, j, size = _heap_pop(keys, vals, size)
+        if key != d[j]:
+            continue  # a stale entry: j was lowered again after this push
         k = y[j]
         if k < 0:
             continue  # its robot was freed on a negative cycle
-        visits[j] += 1
-        if visits[j] > _REPRICE_VISITS:
-            # relabelled again and again: on a negative cycle the walks did not close
-            x[k] = -1
-            y[j] = -1
-            pred[j] = -1
-            continue
         scans += 1
-        u = _c(px, py, gx, gy, k, j) - v[j] - d[j]
-        pxk, pyk = px[k], py[k]
-        again = 0
-        for l in range(n):  # goals never scanned: relabel with selects (vectorises)
-            dx = pxk - gx[l]
-            dy = pyk - gy[l]
-            h = dx * dx + dy * dy - v[l] - u
-            row[l] = h
-            lower = (h < d[l]) & (l != j)
-            fresh = lower & (visits[l] == 0)
-            d[l] = h if fresh else d[l]
-            pred[l] = j if fresh else pred[l]
-            waiting[l] = True if fresh else waiting[l]
-            again += lower & (visits[l] > 0)
-        if again == 0:
-            continue
-        for l in range(n):  # goals scanned before: j -> l may close a negative cycle
-            h = row[l]
-            if h < d[l] and l != j and visits[l] > 0:
-                p = pred[j]
-                steps = 0
-                while p >= 0 and p != l and steps < n:
-                    p = pred[p]
-                    steps += 1
-                if p == l:
-                    # free the robots of the cycle l -> ... -> j -> l
-                    p = j
-                    while True:
-                        q = pred[p]
-                        r = y[p]
-                        if r >= 0:
-                            x[r] = -1
-                            y[p] = -1
-                        pred[p] = -1
-                        if p == l:
-                            break
-                        p = q
-                    break  # robot k (holding j) is free now: its row no longer counts
+        scanned[j] = True
+        base = _c(px, py, gx, gy, k, j) - v[j] - d[j]
+        for t in range(k_nb):
+            l = nbr[j, t]
+            h = _c(px, py, gx, gy, k, l) - v[l] - base
+            if h < d[l]:
+                if scanned[l]:
+                    # l scanned before: if it is an ancestor of j, j -> l closes a cycle
+                    p = pred[j]
+                    steps = 0
+                    while p >= 0 and p != l and steps < n:
+                        p = pred[p]
+                        steps += 1
+                    if p == l:
+                        p = j
+                        while True:  # free the robots of the cycle l -> ... -> j -> l
+                            q = pred[p]
+                            r = y[p]
+                            if r >= 0:
+                                x[r] = -1
+                                y[p] = -1
+                            pred[p] = -1
+                            if p == l:
+                                break
+                            p = q
+                        break  # robot k (holding j) is free now: its row no longer counts
                 d[l] = h
                 pred[l] = j
-                waiting[l] = True
+                if size < cap:
+                    size = _heap_push(keys, vals, size, h, l)
     for j in range(n):
         v[j] += d[j]
     return scans
@@ -532,25 +610,52 @@ def _augment(f, px, py, gx, gy, x, y, v, d, pred, cols):
 @numba.njit(cache=True)
 def _margins(px, py, gx, gy, x, v, second):
     """The certificate: one dense pass over the reduced costs r(i, j) = c(i, j) - v_j -
-    (c(i, x_i) - v(x_i)). Fills second (n,) with each robot's least r over the other goals
-    (< 0: it prefers another goal; inf for a free robot) and returns the largest violation
+    (c(i, x_i) - v(x_i)) of every robot i and every goal j. Fills second (n,) with each
+    robot's least r over all goals (~0, its own goal, when no other is better; < 0 when it
+    prefers another goal; inf for a free robot) and returns the largest violation
     max(0, -second), m^2: 0 for an optimal assignment with its prices (dual feasibility and
-    complementary slackness over the full dense cost)."""
+    complementary slackness over the full dense cost).
+
+    Written for speed, as r = a_i + b_j - 2 p_i . g_j with a_i = |p_i|^2 - u_i and
+    b_j = |g_j|^2 - v_j (coordinates centred by the caller, so no digits are lost), four goals
+    per pass over the robots, the running minima elementwise (vectorises)."""
     n = px.shape[0]
-    u = np.empty(n)
+    a = np.empty(n)
+    qx = np.empty(n)
+    qy = np.empty(n)
     for i in range(n):
-        a = x[i]
+        k = x[i]
+        if k < 0:
+            a[i] = np.inf
+        else:
+            u = _c(px, py, gx, gy, i, k) - v[k]
+            a[i] = px[i] * px[i] + py[i] * py[i] - u
+        qx[i] = -2.0 * px[i]
+        qy[i] = -2.0 * py[i]
         second[i] = np.inf
-        u[i] = _c(px, py, gx, gy, i, a) - v[a] if a >= 0 else -np.inf
-    # goals outside, robots inside: the update of second is elementwise and vectorises
+    b = np.empty(n)
     for j in range(n):
-        gxj, gyj, vj = gx[j], gy[j], v[j]
+        b[j] = gx[j] * gx[j] + gy[j] * gy[j] - v[j]
+    j = 0
+    while j + 4 <= n:
+        b0, b1, b2, b3 = b[j], b[j + 1], b[j + 2], b[j + 3]
+        x0, x1, x2, x3 = gx[j], gx[j + 1], gx[j + 2], gx[j + 3]
+        y0, y1, y2, y3 = gy[j], gy[j + 1], gy[j + 2], gy[j + 3]
         for i in range(n):
-            dx = px[i] - gxj
-            dy = py[i] - gyj
-            h = dx * dx + dy * dy - vj - u[i]
-            lower = (h < second[i]) & (x[i] != j)
-            second[i] = h if lower else second[i]
+            ai = a[i]
+            ex = qx[i]
+            ey = qy[i]
+            h0 = ai + b0 + ex * x0 + ey * y0
+            h1 = ai + b1 + ex * x1 + ey * y1
+            h2 = ai + b2 + ex * x2 + ey * y2
+            h3 = ai + b3 + ex * x3 + ey * y3
+            second[i] = min(second[i], min(min(h0, h1), min(h2, h3)))
+        j += 4
+    while j < n:
+        for i in range(n):
+            h = a[i] + b[j] + qx[i] * gx[j] + qy[i] * gy[j]
+            second[i] = min(second[i], h)
+        j += 1
     worst = 0.0
     for i in range(n):
         if -second[i] > worst:
@@ -560,11 +665,16 @@ def _margins(px, py, gx, gy, x, v, second):
 
 @numba.njit(cache=True)
 def _cost_scale(px, py, gx, gy, x, v):
-    """The magnitude of the reduced costs, m^2, for the certificate's round-off tolerance."""
+    """The magnitude of the terms of the reduced costs, m^2, for the certificate's round-off
+    tolerance (the expanded form of :func:`_margins` adds |p|^2 and |g|^2)."""
     n = px.shape[0]
     big = 1e-300
     for i in range(n):
-        h = abs(_c(px, py, gx, gy, i, x[i])) + abs(v[x[i]])
+        k = x[i]
+        if k < 0:
+            continue
+        h = abs(_c(px, py, gx, gy, i, k)) + abs(v[k])
+        h += px[i] * px[i] + py[i] * py[i] + gx[k] * gx[k] + gy[k] * gy[k]
         if h > big:
             big = h
     return big
