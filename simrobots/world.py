@@ -14,6 +14,10 @@ from typing import Protocol
 import numpy as np
 from scipy.spatial import cKDTree
 
+# The referee's pair list reaches this far beyond contact plus the sub-steps' motion, m: the
+# smallest separation is measured exactly from the list whenever it is below this.
+_PAIR_PAD = 0.05
+
 
 class DiffDriveRobot(Protocol):
     wheel_base: float
@@ -154,36 +158,88 @@ class World:
 
     # ----------------------------------------------------------------------------- physics
     def advance(self, duration: float) -> None:
-        """Integrate the current wheel speeds for ``duration`` seconds in sub-steps."""
+        """Integrate the current wheel speeds for ``duration`` seconds in sub-steps.
+
+        The wheel speeds are constant over the call, so every sub-step's pose is the exact arc
+        from the start pose (the same as stepping arc by arc, to round-off), computed for all
+        sub-steps at once; the referee then checks every sub-step."""
         steps = max(1, int(round(duration / self.config.substep)))
         dt = duration / steps
         half_base = 0.5 * self.robot.wheel_base
         v = 0.5 * (self._actual[:, 0] + self._actual[:, 1])
         w = (self._actual[:, 1] - self._actual[:, 0]) / (2.0 * half_base)
-        for _ in range(steps):
-            self._integrate(v, w, dt)
-            self.time += dt
-            self._check_contacts()
-
-    def _integrate(self, v: np.ndarray, w: np.ndarray, dt: float) -> None:
-        theta = self.poses[:, 2]
-        dtheta = w * dt
-        # exact arc: chord of length 2 (v/w) sin(w dt / 2) along theta + w dt / 2
-        half = 0.5 * dtheta
-        sinc = np.sinc(half / np.pi)  # sin(half)/half, 1 at 0
-        chord = v * dt * sinc
-        self.odometer += np.abs(v) * dt  # arc length, not chord
+        t = dt * np.arange(1, steps + 1)[:, None]  # (steps, 1) s since the start
+        x0, y0, theta = self.poses[:, 0], self.poses[:, 1], self.poses[:, 2]
+        half = 0.5 * w * t  # (steps, n): half the turn so far
+        # exact arc: chord of length 2 (v/w) sin(w t / 2) along theta + w t / 2
+        chord = v * t * np.sinc(half / np.pi)  # sin(half)/half, 1 at 0
         heading = theta + half
-        self.poses[:, 0] += chord * np.cos(heading)
-        self.poses[:, 1] += chord * np.sin(heading)
-        self.poses[:, 2] = wrap_angle(theta + dtheta)
+        xs = x0 + chord * np.cos(heading)
+        ys = y0 + chord * np.sin(heading)
+        self.odometer += np.abs(v) * (dt * steps)  # arc length, not chord
+        self._check_contacts_along(xs, ys, float(np.abs(v).max(initial=0.0)) * duration)
+        self.poses[:, 0] = xs[-1]
+        self.poses[:, 1] = ys[-1]
+        self.poses[:, 2] = wrap_angle(theta + 2.0 * half[-1])
+        for _ in range(steps):
+            self.time += dt
 
-    def _check_contacts(self) -> None:
+    def _check_contacts_along(self, xs: np.ndarray, ys: np.ndarray, reach: float) -> None:
+        """The referee over sub-steps: xs, ys (steps, n) m, the positions after each sub-step;
+        reach, m: how far any robot moves during them (bounds how close a pair can get).
+
+        Pairs are listed once, at the start, out to r_i + r_j + 2 reach + _PAIR_PAD (a Verlet
+        list): a pair outside it stays more than _PAIR_PAD apart (surface to surface) through
+        every sub-step, so every contact, and every separation below _PAIR_PAD, is among the
+        listed pairs. When none comes that close (a sparse swarm), the sub-steps are checked
+        exactly one by one, as the initial pose is."""
+        n = self.n
+        steps = xs.shape[0]
+        if n < 2:
+            return
+        r = self.radii
+        start = self.poses[:, :2]
+        r_max = float(r.max())
+        pairs = cKDTree(start).query_pairs(
+            r=2.0 * r_max + 2.0 * reach + _PAIR_PAD, output_type="ndarray"
+        )
+        if pairs.shape[0] == 0:
+            for k in range(steps):
+                self._check_contacts(np.column_stack([xs[k], ys[k]]))
+            return
+        i, j = pairs[:, 0], pairs[:, 1]
+        dist = np.hypot(xs[:, i] - xs[:, j], ys[:, i] - ys[:, j])  # (steps, pairs)
+        gaps = dist - (r[i] + r[j])
+        closest = gaps.min(axis=1)  # (steps,)
+        nearest = dist.min(axis=1)
+        if closest.max() > _PAIR_PAD or nearest.max() > 2.0 * r_max + _PAIR_PAD:
+            # some sub-step has no listed pair close enough to be sure it is the closest one
+            for k in range(steps):
+                self._check_contacts(np.column_stack([xs[k], ys[k]]))
+            return
+        ref = self.referee
+        low = float(closest.min())
+        ref.min_separation = min(ref.min_separation, low)
+        ref.window_min_separation = min(ref.window_min_separation, low)
+        ref.min_center_distance = min(ref.min_center_distance, float(nearest.min()))
+        touch = gaps < 0.0
+        if not touch.any():
+            ref.touching = set()
+            return
+        for k in range(steps):
+            now = {(int(a), int(b)) for a, b in pairs[touch[k]]}
+            if now:
+                ref.contact_substeps += 1
+                ref.contacts += len(now - ref.touching)
+            ref.touching = now
+
+    def _check_contacts(self, xy: np.ndarray | None = None) -> None:
+        """The referee at one configuration (the current poses unless xy (n, 2) is given)."""
         n = self.n
         if n < 2:
             return
         ref = self.referee
-        xy = self.poses[:, :2]
+        xy = self.poses[:, :2] if xy is None else xy
         tree = cKDTree(xy)
         dist, nearest = tree.query(xy, k=2)
         gaps = dist[:, 1] - (self.radii + self.radii[nearest[:, 1]])

@@ -88,3 +88,63 @@ def test_wrap_angle():
     np.testing.assert_allclose(
         wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi, 0.1])), [np.pi, np.pi, np.pi, 0.1]
     )
+
+
+def _stepwise_reference(epuck, poses, wheels, duration, substep, touching):
+    """Sub-step by sub-step arcs and an all-pairs contact count: what World.advance must equal."""
+    poses = np.array(poses, np.float64)
+    n = poses.shape[0]
+    v = 0.5 * (wheels[:, 0] + wheels[:, 1])
+    w = (wheels[:, 1] - wheels[:, 0]) / epuck.wheel_base
+    steps = int(round(duration / substep))
+    dt = duration / steps
+    radius = 0.5 * epuck.diameter
+    iu, ju = np.triu_indices(n, 1)
+    contacts = substeps = 0
+    low = np.inf
+    for _ in range(steps):
+        half = 0.5 * w * dt
+        chord = v * dt * np.sinc(half / np.pi)
+        poses[:, 0] += chord * np.cos(poses[:, 2] + half)
+        poses[:, 1] += chord * np.sin(poses[:, 2] + half)
+        poses[:, 2] = wrap_angle(poses[:, 2] + 2.0 * half)
+        d = np.hypot(*(poses[iu, :2] - poses[ju, :2]).T)
+        low = min(low, float(d.min()) - 2.0 * radius)
+        hit = d < 2 * radius
+        now = {(int(a), int(b)) for a, b in zip(iu[hit], ju[hit], strict=True)}
+        if now:
+            substeps += 1
+            contacts += len(now - touching)
+        touching = now
+    return poses, contacts, substeps, low, touching
+
+
+@pytest.mark.parametrize("spacing", [0.1, 0.3])  # a crowd that collides, a sparse swarm
+def test_advance_matches_stepwise_arcs_and_all_pairs_referee(epuck, spacing):
+    # advance() integrates all sub-steps at once and referees them from one pair list
+    rng = np.random.default_rng(5)
+    g = 12
+    xy = np.stack(np.meshgrid(np.arange(g), np.arange(g)), -1).reshape(-1, 2) * spacing
+    poses = np.column_stack([xy + rng.normal(0.0, 0.002, xy.shape), rng.uniform(-3, 3, g * g)])
+    world = World(epuck, poses, WorldConfig(quantize_steps=False))
+    ref_poses = poses.copy()
+    contacts = substeps = 0
+    low = world.referee.min_separation
+    touching: set[tuple[int, int]] = set(world.referee.touching)
+    for _ in range(15):
+        wheels = rng.uniform(-epuck.max_wheel_speed, epuck.max_wheel_speed, (g * g, 2))
+        world.set_wheel_speeds(wheels[:, 0], wheels[:, 1])
+        ref_poses, c, s, m, touching = _stepwise_reference(
+            epuck, ref_poses, wheels, 0.1, 0.01, touching
+        )
+        contacts, substeps, low = contacts + c, substeps + s, min(low, m)
+        world.advance(0.1)
+        d = world.poses - ref_poses
+        assert np.abs(d[:, :2]).max() < 1e-12
+        assert np.abs(wrap_angle(d[:, 2])).max() < 1e-12
+        assert world.referee.touching == touching
+    assert world.referee.contacts == contacts
+    assert world.referee.contact_substeps == substeps
+    assert world.referee.min_separation == pytest.approx(low, abs=1e-12)
+    assert (contacts > 0) == (spacing < 0.2)
+    assert world.time == pytest.approx(1.5)
