@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Protocol
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -168,33 +169,27 @@ class World:
         half_base = 0.5 * self.robot.wheel_base
         v = 0.5 * (self._actual[:, 0] + self._actual[:, 1])
         w = (self._actual[:, 1] - self._actual[:, 0]) / (2.0 * half_base)
-        t = dt * np.arange(1, steps + 1)[:, None]  # (steps, 1) s since the start
-        x0, y0, theta = self.poses[:, 0], self.poses[:, 1], self.poses[:, 2]
-        half = 0.5 * w * t  # (steps, n): half the turn so far
-        # exact arc: chord of length 2 (v/w) sin(w t / 2) along theta + w t / 2
-        chord = v * t * np.sinc(half / np.pi)  # sin(half)/half, 1 at 0
-        heading = theta + half
-        xs = x0 + chord * np.cos(heading)
-        ys = y0 + chord * np.sin(heading)
+        xs, ys, theta = _arcs(self.poses, v, w, dt, steps)  # (n, steps), (n, steps), (n,)
         self.odometer += np.abs(v) * (dt * steps)  # arc length, not chord
         self._check_contacts_along(xs, ys, float(np.abs(v).max(initial=0.0)) * duration)
-        self.poses[:, 0] = xs[-1]
-        self.poses[:, 1] = ys[-1]
-        self.poses[:, 2] = wrap_angle(theta + 2.0 * half[-1])
+        self.poses[:, 0] = xs[:, -1]
+        self.poses[:, 1] = ys[:, -1]
+        self.poses[:, 2] = wrap_angle(theta)
         for _ in range(steps):
             self.time += dt
 
     def _check_contacts_along(self, xs: np.ndarray, ys: np.ndarray, reach: float) -> None:
-        """The referee over sub-steps: xs, ys (steps, n) m, the positions after each sub-step;
+        """The referee over sub-steps: xs, ys (n, steps) m, the positions after each sub-step;
         reach, m: how far any robot moves during them (bounds how close a pair can get).
 
         Pairs are listed once, at the start, out to r_i + r_j + 2 reach + _PAIR_PAD (a Verlet
         list): a pair outside it stays more than _PAIR_PAD apart (surface to surface) through
         every sub-step, so every contact, and every separation below _PAIR_PAD, is among the
-        listed pairs. When none comes that close (a sparse swarm), the sub-steps are checked
-        exactly one by one, as the initial pose is."""
+        listed pairs, and so are the least separation and centre distance over the call once a
+        listed pair comes that close at any sub-step. When none does (a sparse swarm), the
+        sub-steps are checked exactly one by one, as the initial pose is."""
         n = self.n
-        steps = xs.shape[0]
+        steps = xs.shape[1]
         if n < 2:
             return
         r = self.radii
@@ -205,24 +200,20 @@ class World:
         )
         if pairs.shape[0] == 0:
             for k in range(steps):
-                self._check_contacts(np.column_stack([xs[k], ys[k]]))
+                self._check_contacts(np.column_stack([xs[:, k], ys[:, k]]))
             return
-        i, j = pairs[:, 0], pairs[:, 1]
-        dist = np.hypot(xs[:, i] - xs[:, j], ys[:, i] - ys[:, j])  # (steps, pairs)
-        gaps = dist - (r[i] + r[j])
-        closest = gaps.min(axis=1)  # (steps,)
-        nearest = dist.min(axis=1)
-        if closest.max() > _PAIR_PAD or nearest.max() > 2.0 * r_max + _PAIR_PAD:
-            # some sub-step has no listed pair close enough to be sure it is the closest one
+        closest, nearest, touch = _pair_gaps(xs, ys, r, pairs)
+        if closest.min() > _PAIR_PAD or nearest.min() > 2.0 * r_max + _PAIR_PAD:
+            # no listed pair comes close enough to be sure the least is among them (an unlisted
+            # one stays beyond _PAIR_PAD, 2 r_max + _PAIR_PAD centre to centre, all along)
             for k in range(steps):
-                self._check_contacts(np.column_stack([xs[k], ys[k]]))
+                self._check_contacts(np.column_stack([xs[:, k], ys[:, k]]))
             return
         ref = self.referee
         low = float(closest.min())
         ref.min_separation = min(ref.min_separation, low)
         ref.window_min_separation = min(ref.window_min_separation, low)
         ref.min_center_distance = min(ref.min_center_distance, float(nearest.min()))
-        touch = gaps < 0.0
         if not touch.any():
             ref.touching = set()
             return
@@ -260,6 +251,59 @@ class World:
             ref.contact_substeps += 1
             ref.contacts += len(now - ref.touching)
         ref.touching = now
+
+
+@numba.njit(cache=True)
+def _arcs(poses, v, w, dt, steps):
+    """Exact unicycle arcs from poses (n, 3) at constant v (n,) m/s, w (n,) rad/s: the
+    positions after each of ``steps`` sub-steps of dt s, xs and ys (n, steps) m, and the final
+    heading (n,) rad, unwrapped. The chord after time t is 2 (v/w) sin(w t / 2) along
+    theta + w t / 2, i.e. v t sinc(w t / 2)."""
+    n = poses.shape[0]
+    xs = np.empty((n, steps))
+    ys = np.empty((n, steps))
+    theta = np.empty(n)
+    for i in range(n):
+        x0 = poses[i, 0]
+        y0 = poses[i, 1]
+        th = poses[i, 2]
+        for k in range(steps):
+            t = dt * (k + 1)
+            half = 0.5 * w[i] * t
+            sinc = np.sin(half) / half if half != 0.0 else 1.0
+            chord = v[i] * t * sinc
+            xs[i, k] = x0 + chord * np.cos(th + half)
+            ys[i, k] = y0 + chord * np.sin(th + half)
+        theta[i] = th + w[i] * dt * steps
+    return xs, ys, theta
+
+
+@numba.njit(cache=True)
+def _pair_gaps(xs, ys, r, pairs):
+    """Over the listed pairs (p, 2) and the sub-steps: xs, ys (n, steps) m, radii r (n,) m.
+    Returns the least gap (centre distance - r_i - r_j) per sub-step (steps,), the least centre
+    distance per sub-step (steps,) and which pairs touch at which sub-step (steps, p) bool."""
+    steps = xs.shape[1]
+    m = pairs.shape[0]
+    closest = np.full(steps, np.inf)
+    nearest = np.full(steps, np.inf)
+    touch = np.zeros((steps, m), np.bool_)
+    for q in range(m):
+        i = pairs[q, 0]
+        j = pairs[q, 1]
+        reach = r[i] + r[j]
+        for k in range(steps):
+            dx = xs[i, k] - xs[j, k]
+            dy = ys[i, k] - ys[j, k]
+            d = np.sqrt(dx * dx + dy * dy)
+            gap = d - reach
+            if gap < closest[k]:
+                closest[k] = gap
+            if d < nearest[k]:
+                nearest[k] = d
+            if gap < 0.0:
+                touch[k, q] = True
+    return closest, nearest, touch
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
