@@ -35,6 +35,10 @@ def run(quick: bool) -> dict[str, Any]:
             lambda p=pattern, n=n: _uncached_goals(p, n), repeat=reps, warmup=0
         )
     out["assignment"] = _assignment_section(quick)
+    out["planner_step_crowd"] = {
+        str(n): planner_step_crowd(n, 3 if quick else 20, robot)
+        for n in ((50,) if quick else (1000,))
+    }
     out["show_load"] = _show_loads(quick)
     for n in sizes:
         out["tick"][str(n)] = _tick_row(robot, n, quick)
@@ -239,3 +243,87 @@ def _show_loads(quick: bool) -> dict[str, Any]:
             out[name] = {"robots": robots, "seconds": time.perf_counter() - t0, "loads": False}
             out[name]["error"] = str(e)
     return out
+
+
+# ------------------------------------------------------------------------------------------
+# Planner.step beside RVO2 on the avoidance bench's moving crowd
+
+
+def planner_step_crowd(n: int, ticks: int, robot) -> dict[str, Any]:
+    """Planner.step (goals from a disk pattern, warm assignment, eq. 5, NH-ORCA) driving the
+    avoidance bench's crowd (swarmstage.bench.avoidance.crowd: a jittered grid that is to form
+    a disk) in closed loop by exact unicycle integration; RVO2 (pyrvo's do_step) steps the
+    same state on every tick (positions, the planner's velocities going into the tick, its
+    preferred velocities). The first five ticks (start-up, the cold assignment) are not timed;
+    the ratio is the median of per-tick ratios."""
+    from swarmstage.bench.avoidance import WARMUP_TICKS, crowd, unicycle
+
+    try:
+        import pyrvo
+    except ImportError:
+        pyrvo = None
+    dt = robot.control_period
+    poses, _ = crowd(n, robot)
+    # a disk with room for n goals at the minimum spacing (hexagonal packing, 30 % spare)
+    radius = 1.3 * math.sqrt(n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
+    planner = Planner(robot, seed=0)
+    planner.set_patterns([disk((0.0, 0.0), radius, (255, 0, 0))])
+    sim = None
+    if pyrvo is not None:
+        sim = pyrvo.RVOSimulator(
+            dt,
+            robot.neighbor_dist,
+            robot.max_neighbors,
+            robot.time_horizon,
+            robot.time_horizon,
+            robot.radius,
+            robot.linear_speed_limit,
+        )
+        for _ in range(n):
+            sim.add_agent((0.0, 0.0))
+    t_step: list[float] = []
+    t_rvo: list[float] = []
+    changes = 0
+    for tick in range(WARMUP_TICKS + ticks):
+        vel = np.zeros((n, 2)) if planner.velocities is None else planner.velocities.copy()
+        before = planner.reassignments
+        t0 = time.perf_counter()
+        cmds = planner.step(poses, tick * dt)
+        t1 = time.perf_counter()
+        timed = tick >= WARMUP_TICKS
+        if timed:
+            t_step.append(t1 - t0)
+            changes += planner.reassignments - before
+        if sim is not None:
+            for k in range(n):
+                sim.set_agent_position(k, (float(poses[k, 0]), float(poses[k, 1])))
+                sim.set_agent_velocity(k, (float(vel[k, 0]), float(vel[k, 1])))
+                pref = cmds.preferred[k]
+                sim.set_agent_pref_velocity(k, (float(pref[0]), float(pref[1])))
+            t2 = time.perf_counter()
+            sim.do_step()
+            if timed:
+                t_rvo.append(time.perf_counter() - t2)
+        poses = unicycle(poses, cmds.v, cmds.w, dt)
+    step = np.asarray(t_step) * 1e3
+    row: dict[str, Any] = {
+        "planner_step": {
+            "median_ms": float(np.median(step)),
+            "p90_ms": float(np.percentile(step, 90)),
+            "repeat": int(step.size),
+        },
+        "goal_changes_per_robot_per_tick": changes / (n * ticks),
+    }
+    if t_rvo:
+        rvo = np.asarray(t_rvo) * 1e3
+        row["rvo2_do_step"] = {
+            "median_ms": float(np.median(rvo)),
+            "p90_ms": float(np.percentile(rvo, 90)),
+            "repeat": int(rvo.size),
+        }
+        row["planner_step_over_rvo2"] = float(np.median(step / rvo))
+        row["planner_step_target"] = 10.0
+    else:
+        row["rvo2_do_step"] = None
+        row["rvo2"] = "pyrvo not installed (test extra)"
+    return row

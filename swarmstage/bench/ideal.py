@@ -1,0 +1,86 @@
+"""The ideal-loop run of issue 10: `swarmstage sim --robots 1000 --show thousand --loop ideal`,
+the whole show, in a fresh interpreter (so that its peak resident memory is its own).
+
+Figures: simulated and wall time, the real-time factor (simulated / wall seconds), contacts,
+whether every step converged (none stuck) and the show completed, the slowest step's time over
+its bound, and the child's peak RSS (``resource.getrusage(RUSAGE_SELF).ru_maxrss``, read by the
+child itself after the run). Quick mode runs 30 robots for 5 simulated seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from typing import Any
+
+ROBOTS = 1000
+SHOW = "thousand"
+
+_CHILD = """
+import json, resource, sys, time
+from swarmstage.cli import main
+t0 = time.perf_counter()
+code = main(sys.argv[1:])
+wall = time.perf_counter() - t0
+rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+print(json.dumps({"exit_code": code, "process_wall_s": wall, "peak_rss_mb": rss / 1024.0}))
+"""
+
+
+def ideal_run(robots: int, show: str, duration: float | None = None) -> dict[str, Any]:
+    """Run the ideal loop in a child interpreter; the figures named in the module docstring."""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    with tempfile.TemporaryDirectory() as tmp:
+        summary_path = os.path.join(tmp, "summary.json")
+        args = ["sim", "--robots", str(robots), "--show", show, "--loop", "ideal"]
+        args += ["--summary", summary_path]
+        if duration is not None:
+            args += ["--duration", str(duration)]
+        proc = subprocess.run(
+            [sys.executable, "-c", _CHILD, *args],
+            capture_output=True,
+            text=True,
+            cwd=root,
+            check=False,
+        )
+        lines = proc.stdout.strip().splitlines()
+        if not lines or not os.path.exists(summary_path):
+            raise RuntimeError(f"ideal run failed (exit {proc.returncode}): {proc.stderr[-2000:]}")
+        child = json.loads(lines[-1])
+        with open(summary_path) as f:
+            summary = json.load(f)
+    transitions = summary["transitions"]
+    ratios = [t["ratio"] for t in transitions if t["ratio"] is not None]
+    return {
+        "command": "swarmstage sim --robots {} --show {} --loop ideal{}".format(
+            robots, show, "" if duration is None else f" --duration {duration}"
+        ),
+        "robots": summary["robots"],
+        "sim_time_s": summary["sim_time"],
+        "wall_time_s": summary["wall_time"],
+        "realtime_factor": summary["speedup"],
+        "realtime_target": 2.0,
+        "contacts": summary["contacts"],
+        "wheel_limit_breaches": summary["wheel_limit_breaches"],
+        "min_separation_m": summary["min_separation"],
+        "steps": len(transitions),
+        "steps_converged": sum(1 for t in transitions if t["time"] is not None),
+        "every_step_converged": bool(transitions)
+        and all(t["time"] is not None for t in transitions),
+        "completed": summary["completed"],
+        "worst_time_over_bound": max(ratios) if ratios else None,
+        "reassignments": summary.get("reassignments"),
+        "ticks": summary.get("ticks"),
+        "peak_rss_mb": child["peak_rss_mb"],
+        "peak_rss_target_mb": 1024.0,
+        "process_wall_s": child["process_wall_s"],
+    }
+
+
+def run(quick: bool) -> dict[str, Any]:
+    if quick:
+        return {str(30): ideal_run(30, SHOW, duration=5.0)}
+    return {str(ROBOTS): ideal_run(ROBOTS, SHOW)}

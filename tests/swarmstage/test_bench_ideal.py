@@ -1,0 +1,35 @@
+"""`swarmstage bench --section ideal` and the planner section's Planner.step-vs-RVO2 crowd:
+the report's shape and sane figures in quick mode (speed targets are read off the full
+report, never asserted)."""
+
+from __future__ import annotations
+
+import json
+
+from swarmstage.cli import main
+
+
+def test_bench_ideal_quick(tmp_path):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--section", "ideal", "--json", str(out)]) == 0
+    row = json.loads(out.read_text())["ideal"]["30"]
+    assert row["robots"] == 30
+    assert (
+        row["command"] == "swarmstage sim --robots 30 --show thousand --loop ideal --duration 5.0"
+    )
+    assert abs(row["sim_time_s"] - 5.0) < 0.11
+    assert row["wall_time_s"] > 0 and row["realtime_factor"] > 0
+    assert row["contacts"] == 0
+    assert 50.0 < row["peak_rss_mb"] < 4096.0  # a Python with numpy, scipy and numba loaded
+    assert row["ticks"] == 50
+
+
+def test_planner_step_crowd_beside_rvo2(epuck):
+    from swarmstage.bench.planner import planner_step_crowd
+
+    row = planner_step_crowd(40, 3, epuck)
+    assert row["planner_step"]["repeat"] == 3 and row["planner_step"]["median_ms"] > 0
+    assert 0.0 <= row["goal_changes_per_robot_per_tick"] < 1.0
+    if row["rvo2_do_step"] is not None:  # pyrvo is a test extra
+        assert row["rvo2_do_step"]["median_ms"] > 0
+        assert row["planner_step_over_rvo2"] > 0
