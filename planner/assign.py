@@ -531,25 +531,53 @@ def _row_reduction(px, py, gx, gy, x, y, v, free, nfree, passes):
 @numba.njit(cache=True)
 def _augment_all(px, py, gx, gy, x, y, v, free):
     n = px.shape[0]
-    d = np.empty(n)
     pred = np.empty(n, np.int64)
     cols = np.empty(n, np.int64)
+    qx = np.empty(n)
+    qy = np.empty(n)
+    qv = np.empty(n)
+    qd = np.empty(n)
+    qp = np.empty(n, np.int64)
+    qr = np.empty(n, np.int64)
     scans = 0
     for k in range(free.shape[0]):
-        scans += _augment(free[k], px, py, gx, gy, x, y, v, d, pred, cols)
+        scans += _augment(free[k], px, py, gx, gy, x, y, v, pred, cols, qx, qy, qv, qd, qp, qr)
     return scans
 
 
+@numba.njit(cache=True, inline="always")
+def _swap(cols, qx, qy, qv, qd, qp, qr, a, b):
+    cols[a], cols[b] = cols[b], cols[a]
+    qx[a], qx[b] = qx[b], qx[a]
+    qy[a], qy[b] = qy[b], qy[a]
+    qv[a], qv[b] = qv[b], qv[a]
+    qd[a], qd[b] = qd[b], qd[a]
+    qp[a], qp[b] = qp[b], qp[a]
+    qr[a], qr[b] = qr[b], qr[a]
+
+
 @numba.njit(cache=True)
-def _augment(f, px, py, gx, gy, x, y, v, d, pred, cols):
+def _augment(f, px, py, gx, gy, x, y, v, pred, cols, qx, qy, qv, qd, qp, qr):
     """Dijkstra on reduced costs from free robot f to the nearest free goal, then the prices
-    of the goals reached update and the path flips (JV's augmentation step)."""
+    of the goals reached update and the path flips (JV's augmentation step).
+
+    The goals are kept in scan order: slot k holds goal cols[k] with its position (qx, qy),
+    price qv, distance label qd, predecessor robot qp and robot qr (-1: free), so that every
+    row scan reads contiguous memory; slots [:low] are done, [low:up] at the current least
+    distance dmin, [up:] the rest. Returns the rows scanned."""
     n = px.shape[0]
+    pxf = px[f]
+    pyf = py[f]
     for j in range(n):
-        d[j] = _c(px, py, gx, gy, f, j) - v[j]
-        pred[j] = f
+        dx = pxf - gx[j]
+        dy = pyf - gy[j]
+        qd[j] = dx * dx + dy * dy - v[j]
+        qp[j] = f
         cols[j] = j
-    # cols[:low] done, cols[low:up] at the current least distance dmin, cols[up:] the rest
+        qx[j] = gx[j]
+        qy[j] = gy[j]
+        qv[j] = v[j]
+        qr[j] = y[j]
     low = 0
     up = 0
     last = 0
@@ -558,49 +586,52 @@ def _augment(f, px, py, gx, gy, x, y, v, d, pred, cols):
     while end < 0:
         if up == low:
             last = low
-            dmin = d[cols[up]]
+            dmin = qd[up]
             up += 1
             for k in range(up, n):
-                j = cols[k]
-                h = d[j]
+                h = qd[k]
                 if h <= dmin:
                     if h < dmin:
                         up = low
                         dmin = h
-                    cols[k] = cols[up]
-                    cols[up] = j
+                    _swap(cols, qx, qy, qv, qd, qp, qr, k, up)
                     up += 1
             for k in range(low, up):
-                if y[cols[k]] < 0:
-                    end = cols[k]
+                if qr[k] < 0:
+                    end = k
                     break
             if end >= 0:
                 break
-        j1 = cols[low]
+        i = qr[low]
+        dx = px[i] - qx[low]
+        dy = py[i] - qy[low]
+        u1 = dx * dx + dy * dy - qv[low] - dmin
         low += 1
-        i = y[j1]
-        u1 = _c(px, py, gx, gy, i, j1) - v[j1] - dmin
+        pxi = px[i]
+        pyi = py[i]
         for k in range(up, n):
-            j = cols[k]
-            h = _c(px, py, gx, gy, i, j) - v[j] - u1
-            if h < d[j]:
-                pred[j] = i
+            dx = pxi - qx[k]
+            dy = pyi - qy[k]
+            h = dx * dx + dy * dy - qv[k] - u1
+            if h < qd[k]:
+                qp[k] = i
+                qd[k] = h
                 if h == dmin:
-                    if y[j] < 0:
-                        end = j
+                    if qr[k] < 0:
+                        end = k
                         break
-                    cols[k] = cols[up]
-                    cols[up] = j
+                    _swap(cols, qx, qy, qv, qd, qp, qr, k, up)
                     up += 1
-                d[j] = h
     for k in range(last):
-        j = cols[k]
-        v[j] += d[j] - dmin
+        v[cols[k]] += qd[k] - dmin
+    for k in range(n):
+        pred[cols[k]] = qp[k]
+    j = cols[end]
     while True:
-        i = pred[end]
-        y[end] = i
-        j1 = end
-        end = x[i]
+        i = pred[j]
+        y[j] = i
+        j1 = j
+        j = x[i]
         x[i] = j1
         if i == f:
             break
