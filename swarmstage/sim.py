@@ -308,6 +308,7 @@ def run_ideal(robot: RobotType, show: LoadedShow, robots: int, options: SimOptio
     dt = robot.control_period
     active = np.ones(n, bool)
     wall0 = time.monotonic()
+    cpu0 = time.process_time()
     runner.start(world.time)
     planner.set_patterns(runner.patterns())
     timeout = None
@@ -340,7 +341,13 @@ def run_ideal(robot: RobotType, show: LoadedShow, robots: int, options: SimOptio
                 time.sleep(lag)
     meter.close()
     wall = time.monotonic() - wall0
-    extra = {"loop": "ideal", "reassignments": planner.reassignments, "ticks": tick}
+    extra = {
+        "loop": "ideal",
+        "reassignments": planner.reassignments,
+        "ticks": tick,
+        "cpu_time": time.process_time()
+        - cpu0,  # s of CPU the loop took (the machine may be shared)
+    }
     return build_result(world, meter, trace, ids, wall, runner.state == "finished", extra)
 
 

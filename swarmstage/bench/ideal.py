@@ -3,8 +3,8 @@ the whole show, in a fresh interpreter (so that its peak resident memory is its 
 
 Figures: simulated and wall time, the real-time factor (simulated / wall seconds), contacts,
 whether every step converged (none stuck) and the show completed, the slowest step's time over
-its bound, and the child's peak RSS (``resource.getrusage(RUSAGE_SELF).ru_maxrss``, read by the
-child itself after the run). Quick mode runs 30 robots for 5 simulated seconds.
+its bound, and the child's peak RSS and CPU seconds (``resource.getrusage(RUSAGE_SELF)``, read
+by the child itself after the run). Quick mode runs 30 robots for 5 simulated seconds.
 """
 
 from __future__ import annotations
@@ -25,8 +25,9 @@ from swarmstage.cli import main
 t0 = time.perf_counter()
 code = main(sys.argv[1:])
 wall = time.perf_counter() - t0
-rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
-print(json.dumps({"exit_code": code, "process_wall_s": wall, "peak_rss_mb": rss / 1024.0}))
+use = resource.getrusage(resource.RUSAGE_SELF)
+print(json.dumps({"exit_code": code, "process_wall_s": wall, "peak_rss_mb": use.ru_maxrss / 1024.0,
+                  "process_cpu_s": use.ru_utime + use.ru_stime}))
 """
 
 
@@ -63,6 +64,10 @@ def ideal_run(robots: int, show: str, duration: float | None = None) -> dict[str
         "wall_time_s": summary["wall_time"],
         "realtime_factor": summary["speedup"],
         "realtime_target": 2.0,
+        "loop_cpu_s": summary.get("cpu_time"),
+        "realtime_factor_cpu": summary["sim_time"] / summary["cpu_time"]
+        if summary.get("cpu_time")
+        else None,
         "contacts": summary["contacts"],
         "wheel_limit_breaches": summary["wheel_limit_breaches"],
         "min_separation_m": summary["min_separation"],
@@ -77,6 +82,10 @@ def ideal_run(robots: int, show: str, duration: float | None = None) -> dict[str
         "peak_rss_mb": child["peak_rss_mb"],
         "peak_rss_target_mb": 1024.0,
         "process_wall_s": child["process_wall_s"],
+        # the machine is shared: CPU seconds of the whole child (imports and show load included)
+        # tell how fast the loop is when it has a core to itself
+        "process_cpu_s": child["process_cpu_s"],
+        "sim_time_over_process_cpu": summary["sim_time"] / child["process_cpu_s"],
     }
 
 

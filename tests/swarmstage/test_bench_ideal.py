@@ -22,6 +22,7 @@ def test_bench_ideal_quick(tmp_path):
     assert row["contacts"] == 0
     assert 50.0 < row["peak_rss_mb"] < 4096.0  # a Python with numpy, scipy and numba loaded
     assert row["ticks"] == 50
+    assert 0 < row["loop_cpu_s"] <= row["process_cpu_s"] and row["realtime_factor_cpu"] > 0
 
 
 def test_planner_step_crowd_beside_rvo2(epuck):
