@@ -191,12 +191,14 @@ def _transition_row(n: int, quick: bool) -> dict[str, Any]:
     ticks = 6 if quick else (40 if n >= 2000 else 80)
     seq, g = transition_ticks(n, ticks)
     solver = WarmAssignment()
-    times, changes, freed, chosen = [], 0, [], []
+    times, cpu, changes, freed, chosen = [], [], 0, [], []
     worst = 0.0
     for k, p in enumerate(seq):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         chosen.append(solver.solve(p, g))
         times.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
         if k > 0:
             changes += solver.stats.changed
             freed.append(solver.stats.freed)
@@ -214,6 +216,8 @@ def _transition_row(n: int, quick: bool) -> dict[str, Any]:
         "ticks": len(seq),
         "cold_first_tick_ms": times[0],
         "warm_median_ms": float(np.median(warm)),
+        "warm_cpu_median_ms": float(np.median(cpu[1:])),
+        "cold_first_tick_cpu_ms": cpu[0],
         "warm_p90_ms": float(np.percentile(warm, 90)),
         "warm_max_ms": float(warm.max()),
         "scipy_median_ms": float(np.median(scipy_ms)),
@@ -235,6 +239,7 @@ def _show_loads(quick: bool) -> dict[str, Any]:
     robots = 100 if quick else 1000
     for name in builtin_shows():
         clear_cache()
+        c0 = time.process_time()
         t0 = time.perf_counter()
         try:
             load_show(name, robots=robots)
@@ -242,6 +247,7 @@ def _show_loads(quick: bool) -> dict[str, Any]:
         except ConfigError as e:
             out[name] = {"robots": robots, "seconds": time.perf_counter() - t0, "loads": False}
             out[name]["error"] = str(e)
+        out[name]["cpu_seconds"] = time.process_time() - c0
     return out
 
 
@@ -282,17 +288,21 @@ def planner_step_crowd(n: int, ticks: int, robot) -> dict[str, Any]:
         for _ in range(n):
             sim.add_agent((0.0, 0.0))
     t_step: list[float] = []
+    c_step: list[float] = []
     t_rvo: list[float] = []
+    c_rvo: list[float] = []
     changes = 0
     for tick in range(WARMUP_TICKS + ticks):
         vel = np.zeros((n, 2)) if planner.velocities is None else planner.velocities.copy()
         before = planner.reassignments
+        c0 = time.process_time()
         t0 = time.perf_counter()
         cmds = planner.step(poses, tick * dt)
         t1 = time.perf_counter()
         timed = tick >= WARMUP_TICKS
         if timed:
             t_step.append(t1 - t0)
+            c_step.append(time.process_time() - c0)
             changes += planner.reassignments - before
         if sim is not None:
             for k in range(n):
@@ -300,16 +310,19 @@ def planner_step_crowd(n: int, ticks: int, robot) -> dict[str, Any]:
                 sim.set_agent_velocity(k, (float(vel[k, 0]), float(vel[k, 1])))
                 pref = cmds.preferred[k]
                 sim.set_agent_pref_velocity(k, (float(pref[0]), float(pref[1])))
+            c2 = time.process_time()
             t2 = time.perf_counter()
             sim.do_step()
             if timed:
                 t_rvo.append(time.perf_counter() - t2)
+                c_rvo.append(time.process_time() - c2)
         poses = unicycle(poses, cmds.v, cmds.w, dt)
     step = np.asarray(t_step) * 1e3
     row: dict[str, Any] = {
         "planner_step": {
             "median_ms": float(np.median(step)),
             "p90_ms": float(np.percentile(step, 90)),
+            "cpu_median_ms": float(np.median(c_step) * 1e3),
             "repeat": int(step.size),
         },
         "goal_changes_per_robot_per_tick": changes / (n * ticks),
@@ -319,9 +332,11 @@ def planner_step_crowd(n: int, ticks: int, robot) -> dict[str, Any]:
         row["rvo2_do_step"] = {
             "median_ms": float(np.median(rvo)),
             "p90_ms": float(np.percentile(rvo, 90)),
+            "cpu_median_ms": float(np.median(c_rvo) * 1e3),
             "repeat": int(rvo.size),
         }
         row["planner_step_over_rvo2"] = float(np.median(step / rvo))
+        row["planner_step_over_rvo2_cpu"] = float(np.median(c_step) / np.median(c_rvo))
         row["planner_step_target"] = 10.0
     else:
         row["rvo2_do_step"] = None
