@@ -64,6 +64,7 @@ def run_ideal(
     active = np.ones(n, bool)
     steps = len(show.show.steps)
     wall0 = time.monotonic()
+    cpu0 = time.process_time()
     runner.start(world.time)
     planner.set_patterns(runner.patterns())
     tick = 0
@@ -103,7 +104,12 @@ def run_ideal(
                 time.sleep(lag)
     meter.close()
     ref = world.referee
-    extra = {"loop": "ideal", "reassignments": planner.reassignments, "ticks": tick}
+    extra = {
+        "loop": "ideal",
+        "reassignments": planner.reassignments,
+        "ticks": tick,
+        "cpu_time": time.process_time() - cpu0,  # s of CPU the loop took (a shared machine)
+    }
     animated = animation_figures(trace.arrays(), names, robot.min_goal_spacing)
     if animated:
         extra["animated"] = animated
