@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 
+from swarmstage.ideal_loop import run_ideal
 from swarmstage.shows import load_show
-from swarmstage.sim import SimOptions, run_ideal
+from swarmstage.simulation import SimOptions
 
 
 @pytest.mark.slow
