@@ -60,7 +60,8 @@ class Keys:
     show: str  # queryable: ShowRequest -> ShowReply, operator -> planner
     show_state: str  # ShowReply, planner -> listeners: the show's state after each change
     clock: str  # ClockMsg, simrobots -> all
-    obstacles: str  # ObstaclesMsg, tracker / motion capture / simulator -> planner, monitor
+    obstacles: str  # ObstaclesMsg, motion capture / the simulator's intruders -> planner, monitor
+    anonymous: str  # ObstaclesMsg under obstacles/: the tracker's robots without an ID -> planner
     truth: str  # PosesMsg (frame = control tick), simulator -> measurement: the true poses
     alive_all: str  # every liveliness token of the arena
 
@@ -96,6 +97,7 @@ def keys(arena: str = "arena0") -> Keys:
         show_state=f"{base}/show/state",
         clock=f"{base}/clock",
         obstacles=f"{base}/obstacles",
+        anonymous=f"{base}/obstacles/anonymous",
         truth=f"{base}/sim/truth",
         alive_all=f"{base}/alive/*",
     )

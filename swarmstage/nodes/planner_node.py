@@ -134,7 +134,9 @@ class PlannerNode:
         self.locked = np.zeros(n, bool)  # ID verified in the latest poses
         self.held = 0  # robot-ticks commanded to stand still on a stale pose
         self.obstacle_max_age = float(obstacle_max_age)
-        self.obstacles: ObstaclesMsg | None = None  # the newest obstacles message
+        self.obstacles: ObstaclesMsg | None = None  # the tracker's newest (obstacles/anonymous)
+        self.external: ObstaclesMsg | None = None  # the newest on the obstacles key (motion
+        # capture, the simulator's intruders): each source's own newest message is used
         self.obstacle_ticks = 0  # ticks that avoided at least one obstacle disk
         self.obstacles_dropped = 0  # ticks whose newest obstacles were too old to use
         self.obstacles_behind = 0  # poses that came before the obstacles of their frame
@@ -146,7 +148,8 @@ class PlannerNode:
         self.unknown_ids = 0  # pose rows for ids outside the fleet
         k = node.keys
         # obstacles before poses: the tracker publishes a frame's obstacles first
-        node.subscribe(k.obstacles, ObstaclesMsg, self.on_obstacles, latest_only=not lockstep)
+        node.subscribe(k.anonymous, ObstaclesMsg, self.on_obstacles, latest_only=not lockstep)
+        node.subscribe(k.obstacles, ObstaclesMsg, self.on_external, latest_only=not lockstep)
         node.subscribe(k.poses, PosesMsg, self.on_poses, latest_only=not lockstep)
         if lockstep:
             node.subscribe(k.clock, ClockMsg, self.on_clock)
@@ -204,6 +207,10 @@ class PlannerNode:
         if self.obstacles is None or msg.stamp >= self.obstacles.stamp:
             self.obstacles = msg
 
+    def on_external(self, msg: ObstaclesMsg) -> None:
+        if self.external is None or msg.stamp >= self.external.stamp:
+            self.external = msg
+
     def fresh(self, stamp: float) -> np.ndarray:
         """(n,) bool: robots whose pose at ``stamp`` (s) is fresh: ID verified, on a live
         track, detected at most ``stale_after`` s before (the row's age plus the poses'
@@ -214,22 +221,27 @@ class PlannerNode:
     def moving_obstacles(self, stamp: float, fresh: np.ndarray):
         """The newest obstacle disks for the tick at ``stamp`` (s), or None: a message more
         than ``obstacle_max_age`` older than the tick is dropped; a disk on a fresh robot's
-        own position (its centre within a robot radius) is that robot and is left out."""
-        msg = self.obstacles
-        if msg is None or len(msg) == 0:
-            return None
-        if stamp - msg.stamp > self.obstacle_max_age:
-            self.obstacles_dropped += 1
-            return None
-        keep = np.ones(len(msg), bool)
-        if fresh.any():
-            own = self.poses[fresh, :2]
-            d = np.linalg.norm(msg.positions[:, None, :] - own[None, :, :], axis=2)
-            keep = d.min(axis=1) >= self.robot.radius
-        if not keep.any():
+        own position (its centre within a robot radius) is that robot and is left out. The
+        tracker's disks (obstacles/anonymous) and the obstacles key's (motion capture,
+        intruders) are used together, each source's newest message on its own."""
+        parts = []
+        for msg, own_robots in ((self.obstacles, True), (self.external, False)):
+            if msg is None or len(msg) == 0:
+                continue
+            if stamp - msg.stamp > self.obstacle_max_age:
+                self.obstacles_dropped += 1
+                continue
+            keep = np.ones(len(msg), bool)
+            if own_robots and fresh.any():
+                own = self.poses[fresh, :2]
+                d = np.linalg.norm(msg.positions[:, None, :] - own[None, :, :], axis=2)
+                keep = d.min(axis=1) >= self.robot.radius
+            if keep.any():
+                parts.append((msg.positions[keep], msg.velocities[keep], msg.radii[keep]))
+        if not parts:
             return None
         self.obstacle_ticks += 1
-        return (msg.positions[keep], msg.velocities[keep], msg.radii[keep])
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
     def on_clock(self, msg: ClockMsg) -> None:
         self.gate.on_clock(msg)

@@ -45,7 +45,7 @@ class TrackerNode:
         self.last_frame = -1
         self.last_stamp = float("nan")
         node.subscribe(node.keys.frame, FrameMsg, self.on_frame, latest_only=not lockstep)
-        node.advertise(node.keys.obstacles)
+        node.advertise(node.keys.anonymous)
         node.advertise(node.keys.poses)
 
     def on_frame(self, msg: FrameMsg) -> None:
@@ -61,7 +61,7 @@ class TrackerNode:
         self.frames += 1
         obstacles = obstacles_message(out, self.robot_radius)
         self.obstacles += len(obstacles)
-        self.node.publish(self.node.keys.obstacles, obstacles)
+        self.node.publish(self.node.keys.anonymous, obstacles)
         self.node.publish(self.node.keys.poses, poses_message(out))
 
 

@@ -78,12 +78,13 @@ def test_an_anonymous_disk_on_the_way_is_avoided(node, epuck):
     node2 = Node("planner2", node.session, keys("unit2"))
     try:
         p = PlannerNode(node2, epuck, IDS, show=_show(), lockstep=False, seed=1)
-        path = _drive(p, START, 40, obstacle=spot)
+        # 6 s: the smooth turns of docs/control.md detour at the turn rate that spends eps_i
+        path = _drive(p, START, 60, obstacle=spot)
     finally:
         node2.close()
     gap = np.linalg.norm(path[:, 0, :2] - spot, axis=1).min()
     assert gap >= 2 * epuck.radius - 1e-3, gap  # never touched the disk
-    assert p.obstacle_ticks == 40 and p.obstacles_dropped == 0
+    assert p.obstacle_ticks == 60 and p.obstacles_dropped == 0
     # and robot 1 went on past it towards its goal
     assert path[-1, 0, 0] > -0.2
 
@@ -151,3 +152,21 @@ def test_a_stale_robot_is_avoided_as_an_obstacle_that_does_not_react(epuck):
         gap = min(gap, float(np.linalg.norm(poses[0, :2] - poses[1, :2])))
     assert gap >= 2 * epuck.radius, gap
     assert poses[0, 0] > 0.1  # it went past
+
+
+def test_the_trackers_disks_and_an_intruder_are_avoided_together(node, epuck):
+    """Two sources on the obstacles keys: the tracker's robots without an ID (obstacles/
+    anonymous) and a motion-capture system's intruder (obstacles); a newer message of one
+    never hides the other's, and each ages out on its own."""
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False)
+    p.on_poses(_poses(START, 1.0))
+    p.on_obstacles(_disk([-0.3, 0.0], 1.0))  # tracker
+    p.on_external(_disk([0.2, 0.3], 1.05, radius=0.2))  # intruder, newer
+    positions, _, radii = p.moving_obstacles(1.1, p.fresh(1.0))
+    np.testing.assert_allclose(positions, [[-0.3, 0.0], [0.2, 0.3]])
+    np.testing.assert_allclose(radii, [0.045, 0.2])
+    # 1.52 s: the tracker's message is 0.52 s old (dropped), the intruder's 0.47 s (kept)
+    positions, _, radii = p.moving_obstacles(1.52, p.fresh(1.0))
+    np.testing.assert_allclose(positions, [[0.2, 0.3]])
+    assert p.obstacles_dropped == 1
+    assert node.keys.anonymous.startswith(node.keys.obstacles + "/")

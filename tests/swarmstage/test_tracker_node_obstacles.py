@@ -39,7 +39,7 @@ def test_put_down_robot_is_an_obstacle_in_its_first_frame(epuck):
     ):
         k = keys("unit")
         sim = Node("sim", sim_session, k)
-        sim.subscribe(k.obstacles, ObstaclesMsg, got_obstacles.append)
+        sim.subscribe(k.anonymous, ObstaclesMsg, got_obstacles.append)
         sim.subscribe(k.poses, PosesMsg, got_poses.append)
         sim.advertise(k.frame, drop_when_congested=False)
         node = Node("tracker", tracker_session, k)
