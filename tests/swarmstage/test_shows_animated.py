@@ -207,8 +207,8 @@ name = "flower"
     assert np.all(np.abs(counts - expected) <= 1.0 + 1e-9), (counts, expected)
 
 
-def test_builtin_animated_show_loads_for_10_and_50_robots():
-    for n in (10, 50):
+def test_builtin_animated_show_loads_for_10_to_100_robots():
+    for n in (10, 100):
         show = load_show("animated", robots=n).show
         names = [s.name for s in show.steps]
         assert names == ["turning star", "beating heart", "walking figure", "colour flower"]
@@ -217,4 +217,4 @@ def test_builtin_animated_show_loads_for_10_and_50_robots():
         assert heart.motions[0].max_scale()[0] > 1.0 and heart.loop
         assert isinstance(walk.motions[0], FrameSequence)
         assert not flower.dynamic and len({p.color for p in flower.patterns}) >= 3
-        assert math.isclose(star.duration, 22.0)
+        assert math.isclose(star.duration, 30.0)
