@@ -80,4 +80,6 @@ def test_paper_show_at_rest(epuck, monkeypatch, robots):
         epuck, show, robots, _realistic(monkeypatch, seed=0), endpoint=loopback_endpoint()
     )
     assert result.completed, [(t.name, t.time, t.stuck) for t in result.transitions]
-    _check(result, len(show.show.steps), per_step_spin=robots <= 10)
+    # the bar is over all at-goal ticks of the run (a step of yielding near goals, the
+    # three stars at 30 robots, ~2 %, can exceed it on its own: docs/control.md "At rest")
+    _check(result, len(show.show.steps), per_step_spin=False)

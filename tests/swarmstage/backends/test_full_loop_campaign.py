@@ -178,7 +178,7 @@ def test_full_loop_campaign_realistic_camera_with_pickups(epuck, campaign, chunk
         failures += failures_of(result, episode, perturbed_at)
         # the put-down robots were avoided as obstacles until identified, and held while stale
         safety = result.extra["safety"]
-        assert safety["obstacle_ticks"] > 0 and safety["obstacles_behind"] == 0, safety
+        assert safety["obstacle_ticks"] > 0 and safety["obstacles_dropped"] == 0, safety
         # the pick-up happened mid-show (the listener saw it)
         assert [r.kind for r in result.recoveries] == ["perturb"], result.recoveries
     assert not failures, failures
@@ -197,4 +197,4 @@ def test_paper_show_full_loop_realistic_camera_ten_robots(epuck):
     assert len(result.transitions) == len(show.show.steps)
     assert all(t.time is not None and not t.stuck for t in result.transitions)
     # every tick had its frame's obstacles (no frame of lag between poses and obstacles)
-    assert result.extra["safety"]["obstacles_behind"] == 0, result.extra["safety"]
+    assert result.extra["safety"]["obstacles_dropped"] == 0, result.extra["safety"]

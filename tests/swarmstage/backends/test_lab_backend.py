@@ -299,7 +299,8 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
             pc2 = radio.gate.halted_at - t_stop2
             assert latency2 <= TICK + SLACK
             assert radio.tap.stops == radio.gate.halts == 2
-            assert radio.gate.zeroed >= 1  # the busy tick's motion went out as a stop
+            if busy > TICK:  # the planner was inside its tick: that tick's motion came late
+                assert radio.gate.zeroed >= 1  # and went out as a stop
             with capsys.disabled():
                 print(
                     f"[lab] stop while the planner thread was busy (it replied after "
