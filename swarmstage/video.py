@@ -3,7 +3,8 @@
 One video frame per control tick (10 fps: real time): the arena, every step's pattern outlines
 in their colours (moved with the step's animation), the goals (small grey rings), the robots as
 discs in their LED colour (the colour of the pattern their goal belongs to; grey without a goal)
-with a heading tick and a short trail, and the simulated time, step and animation time stamped.
+with a heading tick and a short trail, static obstacles and intruders as dark shapes, and the
+simulated time, step and animation time stamped.
 Written with OpenCV's VideoWriter (``.mp4``: mp4v, ``.avi``: MJPG) or, for ``.gif``, OpenCV's
 ``imwriteanimation`` (OpenCV >= 4.11).
 """
@@ -23,6 +24,32 @@ from planner.show import Show, Step
 
 TRAIL_TICKS = 15  # ticks of trail behind each robot (1.5 s at 10 Hz)
 _GREY = (150, 150, 150)
+_OBSTACLE_FILL = (70, 70, 70)  # BGR: static obstacles and intruders, dark but above the floor
+_OBSTACLE_EDGE = (200, 200, 200)
+
+
+def _draw_obstacles(img, canvas, trace: dict[str, np.ndarray], k: int) -> None:
+    """The run's static obstacles (trace key ``obstacles``: filled polygons, walls as thick
+    lines) and the intruders at tick k (trace key ``intruder`` (T, m, 3): x, y, radius, NaN
+    while absent), as on the camera: dark shapes (docs/architecture.md section 13)."""
+    import cv2
+
+    for poly in trace.get("obstacles", ()):
+        pts = canvas.px(np.asarray(poly, np.float64))
+        if pts.shape[0] >= 3:
+            cv2.fillPoly(img, [pts], _OBSTACLE_FILL, cv2.LINE_AA)
+            cv2.polylines(img, [pts], True, _OBSTACLE_EDGE, 1, cv2.LINE_AA)
+        elif pts.shape[0] == 2:
+            cv2.line(img, tuple(pts[0]), tuple(pts[1]), _OBSTACLE_EDGE, 3, cv2.LINE_AA)
+    intruder = trace.get("intruder")
+    if intruder is None or np.ndim(intruder) != 3 or k >= len(intruder):
+        return
+    for x, y, r in np.asarray(intruder[k], np.float64):
+        if np.isfinite(x) and np.isfinite(y) and np.isfinite(r) and r > 0:
+            c = canvas.px([[x, y]])[0]
+            rad = max(2, int(round(r * canvas.scale)))
+            cv2.circle(img, tuple(c), rad, _OBSTACLE_FILL, -1, cv2.LINE_AA)
+            cv2.circle(img, tuple(c), rad, _OBSTACLE_EDGE, 1, cv2.LINE_AA)
 
 
 def _step_patterns(step: Step, a: float) -> list[Pattern]:
@@ -99,6 +126,7 @@ def render_frames(
         img = np.full((canvas.h, canvas.w, 3), 25, np.uint8)
         corners = canvas.px([[-canvas.hx, -canvas.hy], [canvas.hx, canvas.hy]])
         cv2.rectangle(img, tuple(corners[0]), tuple(corners[1]), (90, 90, 90), 1)
+        _draw_obstacles(img, canvas, trace, k)
         s = int(steps[k])
         patterns: list[Pattern] = []
         if 0 <= s < len(show.steps):

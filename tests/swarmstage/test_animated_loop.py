@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from planner.show import Show
 from swarmstage.backends.sim import run_full
 from swarmstage.bus import loopback_endpoint
 from swarmstage.cli import main
@@ -102,3 +103,39 @@ def test_sim_video_writes_a_readable_file(tmp_path, spin):
     # robots are drawn in their LED colour: the ring's yellow (BGR ~ (0, 200, 255)) shows
     yellow = (first[:, :, 2] > 200) & (first[:, :, 1] > 150) & (first[:, :, 0] < 80)
     assert yellow.sum() > 50
+
+
+def test_video_frames_show_obstacles_and_intruders():
+    """A pillar and a wall from the trace's ``obstacles`` and an intruder from ``intruder`` are
+    drawn as dark shapes with a light edge, where they are, and the intruder only while present."""
+    from swarmstage.video import render_frames
+
+    half = np.array([0.75, 0.75])
+    pillar = np.array([[0.1, -0.1], [0.3, -0.1], [0.3, 0.1], [0.1, 0.1]])
+    wall = np.array([[-0.5, -0.6], [-0.5, 0.6]])
+    t = np.array([0.0, 0.1])
+    trace = {
+        "t": t,
+        "pose": np.full((2, 0, 3), np.nan),
+        "goal": np.zeros((2, 0, 2)),
+        "step": np.array([-1, -1]),
+        "radius": np.zeros(0),
+        "obstacles": np.array([pillar, wall], dtype=object),
+        "intruder": np.array([[[-0.2, 0.4, 0.1]], [[np.nan, np.nan, np.nan]]]),
+    }
+    show = Show("empty", 0, ())
+    frames = list(render_frames(trace, show, half, size=600))
+    assert len(frames) == 2
+
+    def at(img, xy):  # the pixel of an arena point (the canvas maps +y up)
+        from swarmstage.video import _Canvas
+
+        c = _Canvas(half, 600).px([xy])[0]
+        return img[c[1], c[0]]
+
+    floor = at(frames[0], [-0.3, -0.4])
+    inside = at(frames[0], [0.2, 0.0])
+    assert tuple(inside) == (70, 70, 70) and tuple(floor) == (25, 25, 25)
+    assert at(frames[0], [-0.5, 0.0]).min() >= 150  # the wall, a light thick line
+    assert tuple(at(frames[0], [-0.2, 0.4])) == (70, 70, 70)  # the intruder at tick 0
+    assert tuple(at(frames[1], [-0.2, 0.4])) == (25, 25, 25)  # gone at tick 1
