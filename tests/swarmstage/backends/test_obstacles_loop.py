@@ -131,3 +131,21 @@ def test_ideal_loop_intruder_crosses_a_formation_untouched(epuck, tmp_path, radi
     assert seen.any() and not seen.all()
     # it really went through where the robots stood
     assert np.nanmin(np.abs(tr[:, 0, 0])) < 0.01
+
+
+@pytest.mark.slow
+def test_full_loop_intruder_crosses_a_formation_untouched(epuck, tmp_path):
+    """The same crossing in the full loop: the simulator publishes the intruder on the
+    obstacles key (as motion capture would) and draws it dark in the camera frames, where it
+    hides the LEDs it covers; the planner node avoids it beside the tracker's own disks."""
+    path = tmp_path / "hold.toml"
+    path.write_text(HOLD)
+    show = load_show(path, robots=6)
+    walk = Intruder(10.0, 25.0, (-0.75, 0.02), (0.75, 0.02), 0.08)
+    options = SimOptions(seed=2, intruders=(walk,), duration=30.0)
+    result = run_full(epuck, show, 6, options, endpoint=loopback_endpoint())
+    ob = _no_touching(result)
+    assert ob["min_intruder_clearance"] > 0.0, ob
+    assert result.extra["safety"]["obstacle_ticks"] > 0  # the planner node had the intruder
+    tr = result.trace["intruder"]
+    assert np.nanmin(np.abs(tr[:, 0, 0])) < 0.01  # it went through where the robots stood
