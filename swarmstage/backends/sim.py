@@ -265,6 +265,7 @@ def _safety(run: Run) -> dict[str, int] | None:
         return None
     return {
         "held_robot_ticks": int(planner.held),
+        "coast_hold_ticks": int(planner.coast_holds),
         "obstacle_ticks": int(planner.obstacle_ticks),
         "obstacles_dropped": int(planner.obstacles_dropped),
         "obstacles_behind": int(planner.obstacles_behind),

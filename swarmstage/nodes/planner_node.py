@@ -133,6 +133,7 @@ class PlannerNode:
         self.age = np.full(n, np.inf)  # s since the last detection, at the poses' stamp
         self.locked = np.zeros(n, bool)  # ID verified in the latest poses
         self.held = 0  # robot-ticks commanded to stand still on a stale pose
+        self.coast_holds = 0  # robot-ticks held because a track coasted beside an anonymous disk
         self.obstacle_max_age = float(obstacle_max_age)
         self.obstacles: ObstaclesMsg | None = None  # the tracker's newest (obstacles/anonymous)
         self.external: ObstaclesMsg | None = None  # the newest on the obstacles key (motion
@@ -216,7 +217,22 @@ class PlannerNode:
         track, detected at most ``stale_after`` s before (the row's age plus the poses'
         age at the tick)."""
         lag = max(0.0, stamp - self.last_stamp)
-        return self.locked & self.valid & (self.age + lag <= self.stale_after)
+        fresh = self.locked & self.valid & (self.age + lag <= self.stale_after)
+        # a robot-shaped detection without an ID while a track coasts may be that robot, just
+        # picked up and put down there: the coasting robots (not detected in the latest frame)
+        # stand still until the tracker sorts it out, rather than drive on a pose it left
+        msg = self.obstacles
+        if msg is not None and len(msg) and stamp - msg.stamp <= self.obstacle_max_age:
+            seen = fresh & (self.age == 0.0)
+            away = np.ones(len(msg), bool)
+            if seen.any():
+                own = self.poses[seen, :2]
+                d = np.linalg.norm(msg.positions[:, None, :] - own[None, :, :], axis=2)
+                away = d.min(axis=1) >= self.robot.radius
+            if away.any():
+                self.coast_holds += int(np.count_nonzero(fresh & ~seen))
+                fresh &= seen
+        return fresh
 
     def moving_obstacles(self, stamp: float, fresh: np.ndarray):
         """The newest obstacle disks for the tick at ``stamp`` (s), or None: a message more

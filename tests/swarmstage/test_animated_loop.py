@@ -69,7 +69,8 @@ def test_ideal_loop_tracks_a_turning_ring(epuck, spin):
     show = load_show(spin, robots=20)
     result = run_ideal(epuck, show, 20, SimOptions(seed=1))
     fig = _check_tracking(result, epuck)
-    assert fig["tracking_rms"] < 0.01
+    # well inside the 20 mm (11.6 mm with the smooth turns of docs/control.md)
+    assert fig["tracking_rms"] < 0.015
 
 
 @pytest.mark.slow

@@ -170,3 +170,19 @@ def test_the_trackers_disks_and_an_intruder_are_avoided_together(node, epuck):
     np.testing.assert_allclose(positions, [[0.2, 0.3]])
     assert p.obstacles_dropped == 1
     assert node.keys.anonymous.startswith(node.keys.obstacles + "/")
+
+
+def test_a_coasting_robot_stands_still_while_an_anonymous_robot_is_seen(node, epuck):
+    """A pick-up: robot 2's track coasts (not detected in the latest frame, age 0.1 s, still
+    within the 0.25 s coast) while a robot-shaped detection without an ID appears elsewhere:
+    robot 2 may be that robot, so it stands still; the robots detected in the frame drive on."""
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False)
+    age = [0.0, 0.1, 0.0, 0.0]
+    p.on_poses(_poses(START, 1.0, age=age))
+    assert p.fresh(1.0).tolist() == [True, True, True, True]  # nobody put down: coast on
+    p.on_obstacles(_disk([[0.0, 0.3]], 1.0))
+    assert p.fresh(1.0).tolist() == [True, False, True, True]
+    assert p.coast_holds == 1
+    # the disk is robot 3 itself (detected in this frame): no hold
+    p.on_obstacles(_disk([START[2, :2] + 0.01], 1.0))
+    assert p.fresh(1.0).tolist() == [True, True, True, True]

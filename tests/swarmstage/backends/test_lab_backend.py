@@ -316,7 +316,9 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
         t_cam = time.monotonic()
         t_hold = robots.wait(halted, 2.0)
         assert t_hold is not None and t_hold - t_cam <= cfg.pose_timeout + 2 * TICK + SLACK
-        assert lab.stats.stale_ticks >= 1
+        # held by the pose_timeout rule or, sooner, by the stale-pose rule (no detection for
+        # 0.25 s: docs/architecture.md section 13)
+        assert lab.stats.stale_ticks + lab.threads["planner"].core.held >= 1
         assert lab.threads["planner"].core.runner.state == "moving"  # the show itself goes on
     finally:
         n_before = len(robots.frames())
