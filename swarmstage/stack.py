@@ -144,8 +144,13 @@ def camera_for(show: LoadedShow) -> CameraConfig:
     has an s times larger sensor behind an s times longer lens, so the whole arena stays in view
     at the same pixels per metre (the LEDs 36 mm apart stay ~24 px apart: the tracker needs
     that) and with the same lens distortion across the arena."""
-    camera = load_arena().camera
-    s = show.scale
+    return scaled_camera(load_arena().camera, show.scale)
+
+
+def scaled_camera(camera: CameraConfig, scale: float) -> CameraConfig:
+    """``camera`` for an arena ``scale`` times larger: an s times larger sensor behind an s
+    times longer lens (the same pixels per metre, the same distortion across the arena)."""
+    s = float(scale)
     if s == 1.0:
         return camera
     grow = np.diag([s, s, 1.0])

@@ -73,10 +73,6 @@ def _stats(samples: list[float]) -> dict[str, float]:
 def crowd_row(n: int, ticks: int, robot=None) -> dict[str, Any]:
     """ORCA, NH-ORCA and RVO2 on `ticks` timed ticks of the moving crowd of n robots."""
     robot = robot or load_robot_type("epuck")
-    try:
-        import pyrvo
-    except ImportError:
-        pyrvo = None
     dt = robot.control_period
     poses, goals = crowd(n, robot)
     vel = np.zeros((n, 2))
@@ -88,19 +84,7 @@ def crowd_row(n: int, ticks: int, robot=None) -> dict[str, Any]:
         neighbor_dist=robot.neighbor_dist,
         max_neighbors=robot.max_neighbors,
     )
-    sim = None
-    if pyrvo is not None:
-        sim = pyrvo.RVOSimulator(
-            dt,
-            robot.neighbor_dist,
-            robot.max_neighbors,
-            robot.time_horizon,
-            robot.time_horizon,
-            robot.radius,
-            robot.linear_speed_limit,
-        )
-        for _ in range(n):
-            sim.add_agent((0.0, 0.0))
+    sim = rvo_simulator(robot, n, dt)
     t_orca: list[float] = []
     t_nh: list[float] = []
     t_rvo: list[float] = []
@@ -217,3 +201,24 @@ def run(quick: bool) -> dict[str, Any]:
             "nh_orca_target": 3.0,
         }
     return out
+
+
+def rvo_simulator(robot: Any, n: int, dt: float) -> Any:
+    """pyrvo's RVOSimulator with ``n`` agents of the robot type's ORCA parameters (positions and
+    velocities set by the caller each step), or None when pyrvo is not installed."""
+    try:
+        import pyrvo
+    except ImportError:
+        return None
+    sim = pyrvo.RVOSimulator(
+        dt,
+        robot.neighbor_dist,
+        robot.max_neighbors,
+        robot.time_horizon,
+        robot.time_horizon,
+        robot.radius,
+        robot.linear_speed_limit,
+    )
+    for _ in range(n):
+        sim.add_agent((0.0, 0.0))
+    return sim

@@ -262,31 +262,15 @@ def planner_step_crowd(n: int, ticks: int, robot) -> dict[str, Any]:
     same state on every tick (positions, the planner's velocities going into the tick, its
     preferred velocities). The first five ticks (start-up, the cold assignment) are not timed;
     the ratio is the median of per-tick ratios."""
-    from swarmstage.bench.avoidance import WARMUP_TICKS, crowd, unicycle
+    from swarmstage.bench.avoidance import WARMUP_TICKS, crowd, rvo_simulator, unicycle
 
-    try:
-        import pyrvo
-    except ImportError:
-        pyrvo = None
     dt = robot.control_period
     poses, _ = crowd(n, robot)
     # a disk with room for n goals at the minimum spacing (hexagonal packing, 30 % spare)
     radius = 1.3 * math.sqrt(n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
     planner = Planner(robot, seed=0)
     planner.set_patterns([disk((0.0, 0.0), radius, (255, 0, 0))])
-    sim = None
-    if pyrvo is not None:
-        sim = pyrvo.RVOSimulator(
-            dt,
-            robot.neighbor_dist,
-            robot.max_neighbors,
-            robot.time_horizon,
-            robot.time_horizon,
-            robot.radius,
-            robot.linear_speed_limit,
-        )
-        for _ in range(n):
-            sim.add_agent((0.0, 0.0))
+    sim = rvo_simulator(robot, n, dt)
     t_step: list[float] = []
     c_step: list[float] = []
     t_rvo: list[float] = []

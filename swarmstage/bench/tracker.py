@@ -89,20 +89,10 @@ def spin_in_place(
 
 
 def scaled_camera(camera: Any, scale: float) -> Any:
-    """The arena camera for an arena ``scale`` times larger (``swarmstage.stack.camera_for``'s
-    rule: an s times larger sensor behind an s times longer lens, the same pixels per metre)."""
-    import dataclasses
+    """The arena camera for an arena ``scale`` times larger (swarmstage.stack.scaled_camera)."""
+    from swarmstage.stack import scaled_camera as scale_camera
 
-    if scale == 1.0:
-        return camera
-    grow = np.diag([scale, scale, 1.0])
-    return dataclasses.replace(
-        camera,
-        width=int(round(camera.width * scale)),
-        height=int(round(camera.height * scale)),
-        K=grow @ camera.K,
-        homography=grow @ camera.homography @ np.diag([1.0 / scale, 1.0 / scale, 1.0]),
-    )
+    return scale_camera(camera, scale)
 
 
 def _setup(n: int, seed: int, profile: str = "realistic") -> tuple[Any, Any, Any, np.ndarray]:
