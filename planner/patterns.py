@@ -295,55 +295,19 @@ def image(
     """A PNG mask: pixels whose grey value is above ``threshold`` (0..255) are inside
     (transparent pixels are outside). The mask's outlines (with holes) are fitted into
     ``fit_box`` = [x_min, y_min, x_max, y_max] m keeping the aspect ratio."""
-    import cv2
+    from planner.raster import mask_geometry, read_image, threshold_mask
 
     box = _box(fit_box)
     path = Path(file)
     if not 0 <= threshold < 255:
         raise PatternError(f"image threshold must be in [0, 255), got {threshold}")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        reason = "file not found" if not path.exists() else "not a readable image"
-        raise PatternError(f"cannot read PNG {path}: {reason}")
-    if img.dtype != np.uint8:
-        img = (img.astype(np.float64) * (255.0 / np.iinfo(img.dtype).max)).astype(np.uint8)
-    alpha = None
-    if img.ndim == 3 and img.shape[2] == 4:
-        alpha = img[:, :, 3]
-        gray = cv2.cvtColor(img[:, :, :3], cv2.COLOR_BGR2GRAY)
-    elif img.ndim == 3:
-        gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-    else:
-        gray = img
-    mask = gray > threshold
-    if alpha is not None:
-        mask &= alpha > 0
-    mask = mask.astype(np.uint8)
+    mask = threshold_mask(read_image(path), threshold)
     if mask.sum() < 4:
         raise PatternError(f"PNG mask is empty: no pixel above threshold {threshold} in {path}")
-    contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
-    hierarchy = hierarchy.reshape(-1, 4)
-    polys = []
-    for i, contour in enumerate(contours):
-        if hierarchy[i, 3] != -1 or len(contour) < 3:
-            continue  # holes are collected from their parent below
-        shell = contour.reshape(-1, 2).astype(np.float64)
-        holes = []
-        child = hierarchy[i, 2]
-        while child != -1:
-            if len(contours[child]) >= 3:
-                holes.append(contours[child].reshape(-1, 2).astype(np.float64))
-            child = hierarchy[child, 0]
-        poly = shapely.make_valid(Polygon(shell, holes))
-        polys.extend(_polys_of(poly))
-    # Contours run through pixel centres: grow by half a pixel to the pixels' true outline
-    # and drop specks smaller than 4 pixels.
-    geom = shapely.unary_union(polys).buffer(0.5, join_style="mitre")
-    geom = shapely.unary_union([p for p in _polys_of(geom) if p.area >= 4.0])
+    # outlines through pixel centres grown by half a pixel, specks under 4 px dropped, y up
+    geom = mask_geometry(mask)
     if geom.is_empty:
         raise PatternError(f"PNG mask is empty after removing specks: {path}")
-    geom = geom.simplify(0.5)
-    geom = affinity.scale(geom, 1.0, -1.0, origin=(0.0, 0.0))  # image rows go down
     return Pattern("image", _fit(geom, box), _color(color))
 
 
