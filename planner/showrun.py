@@ -207,6 +207,10 @@ class ShowRunner:
         hold = self.show.steps[self.step].hold
         if self.converged_since is not None and t - self.converged_since >= hold - 1e-9:
             return self._goto(self.step + 1, t, "converged")
+        return self._check_timeout(t)
+
+    def _check_timeout(self, t: float) -> StepChange | None:
+        """The step's timeout (s since it started): on to the next step, marked as timed out."""
         timeout = self.timeout
         if (
             timeout is not None
@@ -230,12 +234,4 @@ class ShowRunner:
             self.state = "moving"
             self.converged_since = None
             return None
-        timeout = self.timeout
-        if (
-            timeout is not None
-            and self.step_started is not None
-            and t - self.step_started > timeout
-        ):
-            self.timed_out.append(self.step)
-            return self._goto(self.step + 1, t, "timeout")
-        return None
+        return self._check_timeout(t)
