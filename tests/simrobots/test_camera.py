@@ -148,7 +148,7 @@ def test_sensor_noise_statistics(model):
 
 
 @pytest.mark.parametrize("n", [10, 100])
-def test_render_repeats_for_the_same_time(model, n):
+def test_render_gives_a_sensor_frame_with_every_robot_lit(model, n):
     codes = codes_as_arrays(generate_codebook(n))
     rng = np.random.default_rng(0)
     poses = np.column_stack([rng.uniform(-0.7, 0.7, (n, 2)), rng.uniform(-3, 3, n)])
