@@ -478,8 +478,15 @@ def request(
     """Send ``message`` to the queryable on ``key`` and return its decoded reply.
 
     Raises TimeoutError when nobody answers within ``timeout`` seconds, BusError when the
-    queryable answers with an error, PayloadError when the reply does not parse."""
-    replies = session.get(key, payload=message.encode(), timeout=timeout)
+    queryable answers with an error, PayloadError when the reply does not parse.
+
+    A session learns of the bus's queryables asynchronously after it connects, and a query
+    sent before the route exists reaches nobody: a fresh session (an operator's
+    ``swarmstage show stop``) first waits, within ``timeout``, until some queryable matches."""
+    deadline = time.monotonic() + timeout
+    wait_answerable(session, key, timeout)
+    remaining = max(deadline - time.monotonic(), 0.05)
+    replies = session.get(key, payload=message.encode(), timeout=remaining)
     for reply in replies:
         if reply.ok is not None:
             return reply_type.decode(reply.ok.payload.to_bytes())
@@ -487,3 +494,17 @@ def request(
         text = err.payload.to_string() if err is not None else "unknown error"
         raise BusError(f"{key}: {text}")
     raise TimeoutError(f"{key}: no reply within {timeout} s (is the node running?)")
+
+
+def wait_answerable(session: zenoh.Session, key: str, timeout: float = 5.0) -> bool:
+    """Block until some queryable on the bus matches ``key``; False after ``timeout`` s."""
+    querier = session.declare_querier(key)
+    try:
+        deadline = time.monotonic() + timeout
+        while not querier.matching_status.matching:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.005)
+        return True
+    finally:
+        querier.undeclare()

@@ -85,19 +85,54 @@ class StopGate:
         self.sink.close()
 
 
+# the show-state reasons (planner.showrun.REASONS) of a step the operator started
+OPERATOR_STARTS = ("next", "goto", "load")
+
+
 class StopTap:
     """A second queryable on the show key that sees every operator request and never
     answers (the planner does: zenoh delivers a query to every matching queryable and the
     requester takes the replies there are). "stop" halts the gate right there, on zenoh's
     thread, whatever the planner thread is busy with (a step's Lloyd can take hundreds of ms);
-    "next", "goto" and "load" release it."""
+    "next", "goto" and "load" release it.
 
-    def __init__(self, session: Any, key: str, gate: StopGate) -> None:
+    With ``state_key`` (the planner's show state) the tap also follows what the planner did:
+    a query can miss the tap (a fresh operator session that has learned the planner's queryable
+    but not yet this one), and a missed "goto" would otherwise leave the robots halted while
+    the planner runs the step. A published "stopped" halts a gate that is open; a step the
+    operator started (reason next / goto / load) releases a closed one."""
+
+    def __init__(
+        self, session: Any, key: str, gate: StopGate, state_key: str | None = None
+    ) -> None:
         self.gate = gate
         self.stops = 0
         self.releases = 0
         self.rejected = 0
+        self.state_halts = 0  # halts from the planner's show state (the stop query missed us)
+        self.state_releases = 0  # releases from the planner's show state
         self._queryable = session.declare_queryable(key, self._on_query)
+        self._state_sub = (
+            None if state_key is None else session.declare_subscriber(state_key, self._on_state)
+        )
+
+    def _on_state(self, sample: Any) -> None:
+        from swarmstage.messages import PayloadError, ShowReply
+
+        try:
+            try:
+                reply = ShowReply.decode(sample.payload.to_bytes())
+            except PayloadError:
+                self.rejected += 1
+                return
+            if reply.state == "stopped" and not self.gate.closed:
+                self.gate.halt()
+                self.state_halts += 1
+            elif reply.state != "stopped" and reply.message in OPERATOR_STARTS and self.gate.closed:
+                self.gate.release()
+                self.state_releases += 1
+        except Exception:  # noqa: BLE001 - never kill zenoh's thread
+            log.exception("stop tap failed on a show state")
 
     def _on_query(self, query: Any) -> None:
         from swarmstage.messages import PayloadError, ShowRequest
@@ -122,6 +157,8 @@ class StopTap:
 
     def close(self) -> None:
         self._queryable.undeclare()
+        if self._state_sub is not None:
+            self._state_sub.undeclare()
 
 
 def ssr1_link(sink: Any) -> Any:

@@ -402,7 +402,9 @@ class Stack:
         gate = StopGate(sink, self.addresses)
         address_of = {r.id: r.address for r in self.fleet.robots}
         core = RadioNode(node, gate, self.robot, address_of)
-        return SafeRadio(core, gate, StopTap(node.session, node.keys.show, gate))
+        return SafeRadio(
+            core, gate, StopTap(node.session, node.keys.show, gate, node.keys.show_state)
+        )
 
     def _all_stop(self, core: Any, report: Callable[[bool], None] | None) -> None:
         from swarmstage.safety import all_stop

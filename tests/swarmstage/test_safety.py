@@ -116,3 +116,34 @@ def test_all_stop_reaches_every_robot(robots):
         node.close()
     _wheels(bank, lambda w: np.all(w == 0))
     assert all(bank.robots[int(a)].leds.max() == 0 for a in ADDRESSES)  # LEDs off too
+
+
+def test_the_tap_follows_the_planners_show_state(robots):
+    """A stop or goto query that missed the tap: the planner's published show state halts an
+    open gate and releases a closed one; a step the show itself moved on to releases nothing."""
+    bank, gate = robots
+    ep, k = loopback_endpoint(), keys("safetytest")
+    with (
+        open_session(BusConfig(), "listen", ep) as s1,
+        open_session(BusConfig(), "connect", ep) as s2,
+    ):
+        tap = StopTap(s1, k.show, gate, k.show_state)
+        planner = Node("planner", s2, k)
+        assert planner.wait_matched(k.show_state)
+        gate.send(_drive())
+        _wheels(bank, lambda w: np.all(w == 300))
+        planner.publish(k.show_state, ShowReply(True, "stopped", message="stop"))
+        _wheels(bank, lambda w: np.all(w == 0))
+        assert _until(lambda: tap.state_halts == 1) and gate.closed and tap.stops == 0
+        planner.publish(k.show_state, ShowReply(True, "moving", step=1, message="timeout"))
+        time.sleep(0.2)
+        assert gate.closed and tap.state_releases == 0  # the operator did not start it
+        planner.publish(k.show_state, ShowReply(True, "moving", step=2, message="goto"))
+        assert _until(lambda: tap.state_releases == 1) and not gate.closed
+        gate.send(_drive(speed=-200))
+        _wheels(bank, lambda w: np.all(w == -200))
+        planner.publish(k.show_state, ShowReply(True, "moving", step=2, message="next"))
+        time.sleep(0.2)
+        assert tap.state_releases == 1 and tap.state_halts == 1  # an open gate stays as it is
+        tap.close()
+        planner.close()

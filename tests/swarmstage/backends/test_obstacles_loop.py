@@ -96,10 +96,16 @@ def test_full_loop_through_a_pillar_and_past_a_wall(epuck, pillar_show):
 
 
 @pytest.mark.slow
-def test_full_loop_fail_frees_the_dead_robots_goal(epuck, pillar_show):
+def test_full_loop_fail_frees_the_dead_robots_goal(epuck, tmp_path):
+    # the last step holds 8 s: the failure and its detection fall inside a step whatever
+    # the machine's load (a show that had finished would have no goals to free)
+    path = tmp_path / "pillar_wall_hold.toml"
+    path.write_text("hold = 8".join(PILLAR_AND_WALL.rsplit("hold = 1", 1)))
+    show = load_show(path, robots=6)
+    assert show.show.steps[-1].hold == 8.0
     t_fail, dead = 4.0, 3
     options = SimOptions(seed=1, fail=((t_fail, (dead,)),))
-    result = run_full(epuck, pillar_show, 6, options, endpoint=loopback_endpoint())
+    result = run_full(epuck, show, 6, options, endpoint=loopback_endpoint())
     _all_converged(result)
     _no_touching(result)
     tr = result.trace
@@ -111,8 +117,11 @@ def test_full_loop_fail_frees_the_dead_robots_goal(epuck, pillar_show):
     # once freed it stays freed (the simulated robot never works again)
     first = int(np.argmax(freed))
     assert np.isnan(tr["goal"][first:, row]).all()
+    # the survivors keep their goals to the end of the show (the trace may run a tick past it)
     others = np.delete(np.arange(tr["id"].shape[0]), row)
-    assert np.isfinite(tr["goal"][-1, others]).all()
+    in_show = np.flatnonzero(np.isfinite(tr["goal"][:, others, 0]).any(axis=1))
+    assert in_show[-1] > first
+    assert np.isfinite(tr["goal"][in_show[-1], others]).all()
 
 
 @pytest.mark.parametrize("radius", [0.08])
