@@ -85,6 +85,10 @@ def run(args: argparse.Namespace) -> int:
                     file=sys.stderr,
                 )
                 return 3
+            # the radio's stop tap is declared before its ready token on the same session:
+            # once the token is seen the tap's queryable is known too, and a "stop" reaches
+            # both (a run without a radio node answers after this short wait all the same)
+            alive.wait_for("radio.ready", timeout=min(args.timeout, 2.0))
         try:
             reply = request(session, k.show, req, ShowReply, timeout=args.timeout)
         except (TimeoutError, BusError, PayloadError) as e:

@@ -228,6 +228,16 @@ def _flagged(frames: list) -> tuple[list, set]:
     return flagged, {r[0] for f in flagged for r in f[1]}
 
 
+def _why(lab: LabRun) -> str:
+    """What the planner and tracker nodes say, for a show that did not start."""
+    planner, tracker = lab.threads["planner"].core, lab.threads["tracker"].core
+    return (
+        f"planner {planner.runner.state}, {planner.ticks} ticks, {planner.stale_ticks} on stale "
+        f"poses, {planner.held} robot-ticks held; tracker {tracker.frames} frames, "
+        f"{tracker.frame_ms:.1f} ms last frame"
+    )
+
+
 def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_path, capsys):
     # (pose_timeout 1.5 s, see write_lab: while the planner thread generates a loaded show's
     # goals the tracker thread can fall a second behind; with 0.5 s the "busy tick" below would
@@ -237,13 +247,14 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
     lab.start()
     try:
         # the show starts once the tracker has locked every ID; then the wheels turn
-        assert robots.wait(moving, 120.0) is not None, "the show never started"
+        assert robots.wait(moving, 120.0) is not None, f"the show never started: {_why(lab)}"
         time.sleep(0.5)  # a few ticks of motion
         assert moving(robots.wheels())
         assert lab.threads["planner"].core.runner.state == "moving"
         with open_session(cfg.bus, "connect", cfg.bus.listen) as session:
             with AliveWatcher(session, cfg.keys) as alive:
                 assert alive.wait_for("planner", timeout=5.0)
+                assert alive.wait_for("radio.ready", timeout=5.0)  # its stop tap is known
             assert request(session, cfg.keys.show, ShowRequest("status"), ShowReply).ok
             t_stop = time.monotonic()
             reply = request(session, cfg.keys.show, ShowRequest("stop"), ShowReply)
@@ -407,6 +418,7 @@ def test_cli_run_processes_operator_and_sigint(recording, robots, tmp_path, caps
         with open_session(cfg.bus, "connect", cfg.bus.listen) as session:
             with AliveWatcher(session, cfg.keys) as alive:
                 assert alive.wait_for("planner", timeout=5.0)
+                assert alive.wait_for("radio.ready", timeout=5.0)  # its stop tap is known
             t_stop = time.monotonic()
             reply = request(session, cfg.keys.show, ShowRequest("stop"), ShowReply)
             assert reply.state == "stopped"
