@@ -11,6 +11,8 @@ measurement listener's view of the show: a given time after the second step star
 
 from __future__ import annotations
 
+import json
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -167,20 +169,47 @@ def failures_of(result, episode: Episode, perturbed_at: float | None) -> list:
     ]
 
 
+def log_episode(path: str, episode: Episode, result, perturbed_at: float | None) -> None:
+    """Append one JSON line with the episode's figures to ``path`` (``CAMPAIGN_LOG``)."""
+    line = {
+        "index": episode.index,
+        "transition": episode.transition,
+        "robots": episode.robots,
+        "contacts": result.contacts,
+        "min_separation_m": result.min_separation,
+        "completed": result.completed,
+        "transition_times_s": [t.time for t in result.transitions],
+        "wheel_limit_breaches": result.wheel_limit_breaches,
+        "perturbed_at_s": perturbed_at,
+        "sim_time_s": result.sim_time,
+        "wall_time_s": result.wall_time,
+        "safety": result.extra.get("safety", {}),
+    }
+    with open(path, "a") as f:
+        f.write(json.dumps(line, default=float) + "\n")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("chunk", range(CHUNKS))
 def test_full_loop_campaign_realistic_camera_with_pickups(epuck, campaign, chunk):
+    """Every episode runs (a bad one is listed, not fatal to its chunk); with the environment
+    variable CAMPAIGN_LOG=FILE each episode's figures are appended to FILE as a JSON line."""
     episodes = CAMPAIGN_EPISODES if campaign else DEFAULT_EPISODES
+    log_path = os.environ.get("CAMPAIGN_LOG")
     failures = []
     for index in range(chunk, episodes, CHUNKS):
         episode = draw_episode(index, campaign=campaign)
         result, perturbed_at = run_episode(epuck, episode)
+        if log_path:
+            log_episode(log_path, episode, result, perturbed_at)
         failures += failures_of(result, episode, perturbed_at)
         # the put-down robots were avoided as obstacles until identified, and held while stale
         safety = result.extra["safety"]
-        assert safety["obstacle_ticks"] > 0 and safety["obstacles_dropped"] == 0, safety
+        if not (safety["obstacle_ticks"] > 0 and safety["obstacles_dropped"] == 0):
+            failures.append((episode.index, "safety", safety))
         # the pick-up happened mid-show (the listener saw it)
-        assert [r.kind for r in result.recoveries] == ["perturb"], result.recoveries
+        if [r.kind for r in result.recoveries] != ["perturb"]:
+            failures.append((episode.index, "recoveries", result.recoveries))
     assert not failures, failures
 
 
