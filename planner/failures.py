@@ -1,4 +1,5 @@
-"""Robots that fail: commanded to move, not moving (docs/architecture.md section 13).
+"""Robots that fail (commanded to move, not moving) and robots that are lost (not detected),
+docs/architecture.md section 13.
 
 The rule: a robot commanded |v| >= ``min_speed`` (0.02 m/s) for ``window`` (1 s) on end whose
 tracked position moved less than ``min_travel`` (0.01 m) over that time is *failed*. The
@@ -8,6 +9,12 @@ it moves under command again: while failed it is commanded, now and then, to tur
 (``probe_rate`` rad/s for ``probe_time`` s every ``probe_every`` s: its disc does not move, so
 the probe cannot hit anyone), and one that turns by ``min_turn`` (0.1 rad) in a probe, or whose
 position leaves ``min_travel`` of where it failed, is controllable again.
+
+The loss rule (:class:`LostRobots`): a robot not detected for more than ``lost_goal_after``
+(1 s) of stamp time loses its goal (the planner treats it as inactive: goals regenerated for
+the others, a static obstacle at its last pose); until then it keeps its goal (the planner
+node stops it while its pose is not fresh). It is active again from its first detection, and
+that change of the active set regenerates the goals: it joins at that regeneration.
 
 Pure and vectorised: one call of :meth:`FailureDetector.update` per control tick, (n,) arrays in
 the planner's robot order.
@@ -22,6 +29,7 @@ import numpy as np
 MIN_SPEED = 0.02  # m/s: a command that should move a robot
 WINDOW = 1.0  # s of such commands ...
 MIN_TRAVEL = 0.01  # m ... over which a working robot moves at least this far
+LOST_GOAL_AFTER = 1.0  # s: a robot not detected for longer loses its goal
 
 
 @dataclass(frozen=True)
@@ -120,6 +128,51 @@ class FailureDetector:
         if self.failed is None:
             return np.zeros(0)
         return np.where(self._phase(stamp) >= 0.0, self.rule.probe_rate, 0.0)
+
+
+class LostRobots:
+    """Per-robot state of the loss rule (module docstring) for ``n`` robots.
+
+    :meth:`detected` is given, per poses message, the rows of the robots detected (ID verified,
+    on a live track) and the stamp (s) of each one's last detection (the message's stamp minus
+    the row's age: a coasting row does not renew it); :meth:`active` gives, at a tick's stamp
+    (s), (n,) bool: detected at most ``lost_goal_after`` s before. Never detected: inactive.
+    ``dropped`` lists (stamp, row) of every goal dropped by the rule, ``rejoined`` (stamp, row)
+    of every robot active again after a drop.
+    """
+
+    def __init__(self, n: int, lost_goal_after: float = LOST_GOAL_AFTER) -> None:
+        if not lost_goal_after >= 0.0:
+            raise ValueError(f"lost_goal_after must be >= 0 s, got {lost_goal_after}")
+        self.lost_goal_after = float(lost_goal_after)
+        self.last_detected = np.full(n, -np.inf)  # (n,) s, stamp of the last detection
+        self._active = np.zeros(n, bool)
+        self._ever = np.zeros(n, bool)  # active at some tick
+        self.dropped: list[tuple[float, int]] = []
+        self.rejoined: list[tuple[float, int]] = []
+
+    def detected(self, rows: np.ndarray, stamps: np.ndarray | float) -> None:
+        """Robots ``rows`` (k,) int (unique) were last detected at ``stamps`` (k,) s."""
+        rows = np.asarray(rows, np.int64)
+        at = np.broadcast_to(np.asarray(stamps, np.float64), rows.shape)
+        # fmax: a stamp never goes back (a late message), a NaN age renews nothing
+        self.last_detected[rows] = np.fmax(self.last_detected[rows], at)
+
+    def lost_for(self, stamp: float) -> np.ndarray:
+        """(n,) s since each robot's last detection at ``stamp`` (inf: never detected)."""
+        return np.maximum(stamp - self.last_detected, 0.0)
+
+    def active(self, stamp: float) -> np.ndarray:
+        """(n,) bool: robots that keep (or get) a goal at the tick stamped ``stamp`` (s)."""
+        # 1e-9 s: a tick exactly lost_goal_after after a detection is not "more than" it
+        active = self.lost_for(stamp) <= self.lost_goal_after + 1e-9
+        for i in np.flatnonzero(self._active & ~active):
+            self.dropped.append((float(stamp), int(i)))
+        for i in np.flatnonzero(~self._active & active & self._ever):
+            self.rejoined.append((float(stamp), int(i)))
+        self._ever |= active
+        self._active = active
+        return active.copy()
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:

@@ -158,8 +158,10 @@ class Planner:
         Args:
             poses: (n, 3) [x, y, theta] of every robot, arena frame, in id order.
             stamp: time of the poses, s.
-            active: (n,) bool, False for robots the planner cannot control (failed, lost):
-                they get no goal, v = w = 0, and the others avoid them as static obstacles.
+            active: (n,) bool, False for robots the planner cannot control (failed, or lost
+                for more than 1 s: planner.failures.LostRobots): they get no goal, v = w = 0,
+                and the others avoid them as static obstacles; a change of the active set
+                regenerates the goals.
             fresh: (n,) bool, False for robots whose pose is not fresh (not detected in the
                 latest frame beyond a short coast, or an ID not verified; docs/architecture.md
                 section 13): they keep their goal but get v = w = 0 this tick, and the others

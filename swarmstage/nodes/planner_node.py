@@ -10,11 +10,13 @@ Stale poses and unidentified robots (docs/architecture.md section 13): a robot w
 fresh -- not detected for more than ``stale_after`` (0.25 s: the tracker's age of its row plus
 the age of the poses message at the tick), or its ID not verified (locked) -- keeps its goal but
 is commanded v = w = 0 on the next tick, and the others avoid it as a static obstacle at its
-last pose; it moves again on the first tick its track is fresh and locked. A robot the tracker
-has lost (not valid) is inactive: no goal, a static obstacle at its last pose. Robot-shaped
-detections without an ID (``obstacles``, swarmstage.nodes.tracker_node) are disks every robot
-avoids alone (Planner.step(moving=...)); the newest message is used while it is at most
-``obstacle_max_age`` (0.5 s) older than the tick.
+last pose; it moves again on the first tick its track is fresh and locked. A robot not detected
+(locked and valid) for more than ``lost_goal_after`` (1 s of stamp time, planner.failures.
+LostRobots) is inactive: no goal (the goals are regenerated for the others), still a static
+obstacle at its last pose; detected again, it is active and the goals are regenerated with it.
+Robot-shaped detections without an ID (``obstacles``, swarmstage.nodes.tracker_node) are disks
+every robot avoids alone (Planner.step(moving=...)); the newest message is used while it is at
+most ``obstacle_max_age`` (0.5 s) older than the tick.
 
 After every change of the show (start, converged, timeout, next, goto, load, stop, finished)
 it publishes its state (the ShowReply a "status" request would get, ``message`` = the reason)
@@ -31,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.failures import FailureDetector
+from planner.failures import LOST_GOAL_AFTER, FailureDetector, LostRobots
 from planner.planner import Commands, Planner
 from planner.robot import RobotType
 from planner.show import Show
@@ -70,6 +72,8 @@ class PlannerNode:
     step_timeout: (factor, pad) of the show runner's step timeout (planner.showrun).
     stale_after: s, the longest a robot's pose may go without a detection before the robot
         is stopped (module docstring).
+    lost_goal_after: s, the longest a robot may go without a detection before it loses its
+        goal (module docstring).
     obstacle_max_age: s, an obstacles message older than this at a tick is not used.
     arena_half: (2,) m, the arena's half extent (the paths around obstacles stay inside).
     detect_failures: declare robots that are commanded but do not move failed (planner.failures).
@@ -90,6 +94,7 @@ class PlannerNode:
         pose_timeout: float | None = None,
         step_timeout: tuple[float, float] = (4.0, 30.0),
         stale_after: float = 0.25,
+        lost_goal_after: float = LOST_GOAL_AFTER,
         obstacle_max_age: float = 0.5,
         arena_half: np.ndarray | None = None,
         detect_failures: bool = False,
@@ -128,11 +133,12 @@ class PlannerNode:
         n = self.ids.shape[0]
         self.poses = np.full((n, 3), np.nan)  # last known pose per robot, fleet order
         self.valid = np.zeros(n, bool)  # seen now or coasting
+        self.loss = LostRobots(n, lost_goal_after)  # last detections: who keeps a goal
         self.ever_locked = np.zeros(n, bool)
         self.stale_after = float(stale_after)
         self.age = np.full(n, np.inf)  # s since the last detection, at the poses' stamp
         self.locked = np.zeros(n, bool)  # ID verified in the latest poses
-        self.held = 0  # robot-ticks commanded to stand still on a stale pose
+        self.held = 0  # robot-ticks stood still on a stale pose, their goal kept
         self.coast_holds = 0  # robot-ticks held because a track coasted beside an anonymous disk
         self.obstacle_max_age = float(obstacle_max_age)
         self.obstacles: ObstaclesMsg | None = None  # the tracker's newest (obstacles/anonymous)
@@ -190,6 +196,8 @@ class PlannerNode:
         self.valid[:] = False
         self.valid[r] = msg.valid[locked]
         self.ever_locked[r] = True
+        seen = msg.valid[locked]  # on a live track: detected msg.age s before the stamp
+        self.loss.detected(r[seen], msg.stamp - msg.age[locked][seen])
         # freshness: rows in doubt (not locked) keep their last verified pose, stopped
         self.age[:] = np.inf
         self.age[r] = msg.age[locked]
@@ -298,16 +306,18 @@ class PlannerNode:
                 log.info("resumed show %s at step %d", self.runner.show.name, self.resume_step)
             else:
                 self._apply(self.runner.start(stamp), tick)
-        # lost robots (locked once, not valid now) stand still: static obstacles at their last
-        # known pose; never-seen robots have no pose at all. Robots on a stale pose keep their
-        # goal and stand still too; unidentified robots are disks everyone avoids alone.
+        # Robots on a stale pose (or lost for up to lost_goal_after) keep their goal and stand
+        # still: static obstacles at their last known pose; lost for longer, they have no goal
+        # (still static obstacles there); never-seen robots have no pose at all. Unidentified
+        # robots are disks everyone avoids alone.
+        active = self.loss.active(stamp)
         fresh = self.fresh(stamp)
-        self.held += int(np.count_nonzero(self.valid & ~fresh))
+        self.held += int(np.count_nonzero(active & ~fresh))
         moving = self.moving_obstacles(stamp, fresh)
         cmds = self.planner.step(
             self.poses,
             stamp,
-            active=self.valid,
+            active=active,
             fresh=fresh,
             moving=moving,
             goal_motion=self.runner.goal_motion,

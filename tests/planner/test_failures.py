@@ -1,12 +1,14 @@
 """The failure rule of docs/architecture.md section 13: commanded |v| >= 0.02 m/s for 1 s, moved
 < 0.01 m: failed (no goal, goals for the others, avoided as static); re-admitted when it turns
-under the probe's command."""
+under the probe's command. The loss rule: a robot not detected for more than 1 s loses its goal
+until it is detected again."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from planner.failures import FailureDetector
+from planner.failures import LOST_GOAL_AFTER, FailureDetector, LostRobots
 from planner.patterns import rectangle
 from planner.planner import Planner
 
@@ -97,3 +99,34 @@ def test_planner_without_the_rule_keeps_commanding(epuck):
     for k in range(30):
         cmds = planner.step(poses, 0.1 * k)
     assert cmds.goal_index[0] >= 0 and cmds.v[0] > 0.02
+
+
+def test_a_robot_not_detected_for_more_than_one_second_loses_its_goal():
+    """The loss rule: robot 0 is detected every tick, robot 1 until 0.5 s (then coasting rows,
+    which renew nothing, then nothing), robot 2 never; robot 1 comes back at 3.0 s."""
+    lost = LostRobots(3)
+    assert lost.lost_goal_after == LOST_GOAL_AFTER == 1.0
+    kept = []
+    for k in range(40):
+        t = round(0.1 * k, 10)
+        lost.detected(np.array([0]), t)
+        if t <= 0.5:
+            lost.detected(np.array([1]), t)
+        elif t <= 1.0:  # the tracker's coast: age = t - 0.5, the same last detection
+            lost.detected(np.array([1]), t - (t - 0.5))
+        elif t >= 3.0:
+            lost.detected(np.array([1]), t)
+        active = lost.active(t)
+        assert active[0] and not active[2]
+        kept.append(bool(active[1]))
+        if t == 1.5:  # exactly 1 s after the last detection: not "more than" 1 s
+            assert lost.lost_for(t)[1] == 1.0 and active[1]
+    t = np.round(0.1 * np.arange(40), 10)
+    np.testing.assert_array_equal(kept, (t <= 1.5) | (t >= 3.0))
+    assert lost.dropped == [(1.6, 1)] and lost.rejoined == [(3.0, 1)]
+    assert np.isinf(lost.lost_for(3.9)[2])
+    # a late message (an older stamp) or a NaN age does not move a detection back
+    lost.detected(np.array([0, 1]), np.array([2.0, np.nan]))
+    np.testing.assert_allclose(lost.last_detected[:2], [3.9, 3.9])
+    with pytest.raises(ValueError, match="lost_goal_after"):
+        LostRobots(3, -0.1)
