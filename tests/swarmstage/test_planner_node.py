@@ -1,5 +1,5 @@
-"""The planner node on a real (loopback) zenoh session: lost robots become static obstacles,
-operator requests, the state file."""
+"""The planner node on a real (loopback) zenoh session: lost robots become static obstacles (and
+lose their goal after 1 s), operator requests, the state file."""
 
 from __future__ import annotations
 
@@ -60,15 +60,22 @@ def test_lost_robot_is_a_static_obstacle_until_seen_again(node, epuck, tmp_path)
         "step": 0,
         "state": "moving",
     }
-    # robot 2 lost (coasted too long): no goal, no motion, goals remade for the three others
+    # robot 2 lost (coasted too long), last detected at 0.1 s: it keeps its goal, stopped,
+    # while it has been lost for at most 1 s (docs/architecture.md section 13)
+    goal = cmds.goal_index.copy()
     p.on_poses(_poses([True, False, True, True], frame=2, stamp=0.2))
     cmds = p.step(1, 0.2)
+    assert cmds.goal_index[1] == goal[1] and cmds.v[1] == 0.0 and cmds.w[1] == 0.0
+    assert p.planner.goals.positions.shape[0] == 4 and p.planner.active[1]
+    # lost for more than 1 s: no goal, no motion, goals remade for the three others
+    p.on_poses(_poses([True, False, True, True], frame=3, stamp=1.2))
+    cmds = p.step(2, 1.2)
     assert cmds.goal_index[1] == -1 and cmds.v[1] == 0.0 and cmds.w[1] == 0.0
     assert p.planner.goals.positions.shape[0] == 3
     assert not p.planner.active[1]
     # seen again: back in the pattern
-    p.on_poses(_poses([True, True, True, True], frame=3, stamp=0.3))
-    cmds = p.step(2, 0.3)
+    p.on_poses(_poses([True, True, True, True], frame=4, stamp=1.3))
+    cmds = p.step(3, 1.3)
     assert np.all(cmds.goal_index >= 0) and p.planner.goals.positions.shape[0] == 4
 
 

@@ -1,7 +1,7 @@
 """The planner node's safety rules on a real (loopback) zenoh session (docs/architecture.md
 section 13): obstacle disks from the tracker are avoided, an old obstacles message is dropped, a
 robot on a stale or unverified pose is stopped on the next tick and moves again once its track
-is confirmed."""
+is confirmed, a robot lost for more than 1 s loses its goal and rejoins when detected again."""
 
 from __future__ import annotations
 
@@ -186,3 +186,58 @@ def test_a_coasting_robot_stands_still_while_an_anonymous_robot_is_seen(node, ep
     # the disk is robot 3 itself (detected in this frame): no hold
     p.on_obstacles(_disk([START[2, :2] + 0.01], 1.0))
     assert p.fresh(1.0).tolist() == [True, True, True, True]
+
+
+def test_a_robot_lost_for_more_than_a_second_loses_its_goal_and_rejoins(node, epuck):
+    """docs/architecture.md section 13: robot 2 (on robot 1's way) is last detected at 0.1 s;
+    its rows coast (locked, valid, age growing, the coast on its true pose) until the
+    tracker's max_coast (0.5 s), then it is lost (not locked, not valid). Lost for at most 1 s
+    it keeps its goal and stands still; lost for more (1.2 s: 1 s + one tick) it has no goal
+    and the goals are regenerated for the three others; it is an obstacle at its last pose
+    throughout; detected again at 3.0 s it is back in the pattern at once."""
+    d = P.disk((0.3, 0.0), 0.15, (255, 0, 0))
+    show = Show("unit", 4, (Step("a", 30.0, (d,)),))  # a long hold: the show never ends
+    p = PlannerNode(node, epuck, IDS, show=show, lockstep=False, seed=1)
+    truth = START.copy()
+    truth[1] = [-0.25, 0.0, np.pi / 2]  # robot 2 in robot 1's way to the disk
+    last_detected, back, dt = 0.1, 3.0, 0.1
+    n = len(IDS)
+    gap, frozen, goal = np.inf, None, None
+    for k in range(40):
+        t = round(0.1 + k * dt, 10)
+        lost = t - last_detected
+        seen = lost <= 0.0 or t >= back
+        age = np.zeros(n)
+        age[1] = 0.0 if seen else lost
+        valid = np.ones(n, bool)
+        valid[1] = seen or lost <= 0.5
+        p.on_poses(
+            PosesMsg(k + 1, t, IDS, truth.copy(), age, valid, valid.copy())  # lost: not locked
+        )
+        cmds = p.step(k, t)
+        if seen and t < back:
+            goal = cmds.goal_index[1]
+        elif lost > 0.25 and t < back:  # not fresh: stopped, at its last pose
+            assert cmds.v[1] == 0.0 and cmds.w[1] == 0.0, t
+            if frozen is None:
+                frozen = truth[1].copy()
+            np.testing.assert_array_equal(p.poses[1], frozen)
+        if 0.25 < lost <= 1.0 + 1e-9:
+            assert cmds.goal_index[1] == goal >= 0 and p.planner.active[1], t
+            assert p.planner.goals.positions.shape[0] == 4
+        elif 1.0 < lost and t < back:
+            assert cmds.goal_index[1] == -1 and not p.planner.active[1], t
+            assert np.all(cmds.goal_index[[0, 2, 3]] >= 0)
+            assert p.planner.goals.positions.shape[0] == 3  # regenerated for the others
+        elif t >= back:
+            assert cmds.goal_index[1] >= 0 and p.planner.goals.positions.shape[0] == 4, t
+        truth[:, 0] += cmds.v * np.cos(truth[:, 2]) * dt
+        truth[:, 1] += cmds.v * np.sin(truth[:, 2]) * dt
+        truth[:, 2] += cmds.w * dt
+        others = np.delete(truth[:, :2], 1, axis=0)
+        gap = min(gap, float(np.linalg.norm(others - truth[1, :2], axis=1).min()))
+    assert p.loss.dropped == [(1.2, 1)] and p.loss.rejoined == [(back, 1)]
+    assert frozen is not None and np.linalg.norm(frozen[:2] - [-0.25, 0.0]) < 0.03
+    # never touched, and avoided closely (robot 1 heads straight through it otherwise)
+    assert 2 * epuck.radius - 1e-3 <= gap < 3 * epuck.radius, gap
+    assert cmds.v[1] != 0.0 or cmds.w[1] != 0.0  # driving again
