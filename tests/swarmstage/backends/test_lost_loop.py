@@ -72,3 +72,6 @@ def test_full_loop_robot_out_of_view_loses_its_goal_after_one_second(epuck, tmp_
     # the planner node's own record: one drop (on the tick the trace shows), one return
     assert [(pytest.approx(dropped), ROW)] == planner.loss.dropped
     assert [r for _, r in planner.loss.rejoined] == [ROW]
+    # and the run's summary says so (its safety section)
+    safety = result.extra["safety"]
+    assert safety["goals_dropped_lost"] == 1 and safety["goals_rejoined"] == 1, safety
