@@ -265,6 +265,7 @@ def _safety(run: Run) -> dict[str, int] | None:
         return None
     return {
         "held_robot_ticks": int(planner.held),
+        "coast_path_ticks": int(planner.coast_path_ticks),  # stale robots' coast paths avoided
         "goals_dropped_lost": len(planner.loss.dropped),  # the 1 s loss rule (section 13)
         "goals_rejoined": len(planner.loss.rejoined),
         "coast_hold_ticks": int(planner.coast_holds),

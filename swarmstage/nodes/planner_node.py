@@ -135,6 +135,10 @@ class PlannerNode:
         self.valid = np.zeros(n, bool)  # seen now or coasting
         self.loss = LostRobots(n, lost_goal_after)  # last detections: who keeps a goal
         self.ever_locked = np.zeros(n, bool)
+        # (n, 2) m, where each robot was last detected (age 0): the tracker coasts a lost
+        # track on at its old velocity, but the robot was stopped, so the truth lies between
+        self.detected_at = np.full((n, 2), np.nan)
+        self.coast_path_ticks = 0  # ticks with a stale robot's coast path among the obstacles
         self.stale_after = float(stale_after)
         self.age = np.full(n, np.inf)  # s since the last detection, at the poses' stamp
         self.locked = np.zeros(n, bool)  # ID verified in the latest poses
@@ -197,6 +201,8 @@ class PlannerNode:
         self.valid[r] = msg.valid[locked]
         self.ever_locked[r] = True
         seen = msg.valid[locked]  # on a live track: detected msg.age s before the stamp
+        now = seen & (msg.age[locked] == 0.0)  # detected in this very frame
+        self.detected_at[r[now]] = msg.poses[locked][now, :2]
         self.loss.detected(r[seen], msg.stamp - msg.age[locked][seen])
         # freshness: rows in doubt (not locked) keep their last verified pose, stopped
         self.age[:] = np.inf
@@ -242,6 +248,31 @@ class PlannerNode:
                 fresh &= seen
         return fresh
 
+    def coast_paths(self, fresh: np.ndarray):
+        """Static disks (positions (k, 2) m, velocities (k, 2) zeros, radii (k,) m) along each
+        stale robot's coast path, from where it was last detected to its coasted pose, or None.
+
+        A track that lost its detections is coasted by the tracker at its last velocity, but a
+        robot that is not fresh is commanded to stop, so it stands somewhere on that segment
+        (it cannot have gone further at the speed it had). The planner avoids the robot at its
+        coasted pose; these disks, at most half a radius apart, cover the rest of the segment
+        (a campaign episode had a robot stopped 45 mm short of its coasted pose, and another
+        drove into it)."""
+        stale = ~fresh & self.ever_locked & np.isfinite(self.detected_at[:, 0])
+        stale &= np.isfinite(self.poses[:, 0])
+        if not stale.any():
+            return None
+        start, end = self.detected_at[stale], self.poses[stale, :2]
+        length = np.linalg.norm(end - start, axis=1)
+        spacing = 0.5 * self.robot.radius
+        if length.max() < spacing:
+            return None  # the disk at the coasted pose covers it
+        k = int(np.ceil(length.max() / spacing))
+        f = np.arange(k)[None, :, None] / k  # the coasted end itself is the robot's own disk
+        points = (start[:, None, :] + f * (end - start)[:, None, :]).reshape(-1, 2)
+        points = points[np.repeat(length >= spacing, k)]
+        return points, np.zeros_like(points), np.full(points.shape[0], self.robot.radius)
+
     def moving_obstacles(self, stamp: float, fresh: np.ndarray):
         """The newest obstacle disks for the tick at ``stamp`` (s), or None: a message more
         than ``obstacle_max_age`` older than the tick is dropped; a disk on a fresh robot's
@@ -262,9 +293,14 @@ class PlannerNode:
                 keep = d.min(axis=1) >= self.robot.radius
             if keep.any():
                 parts.append((msg.positions[keep], msg.velocities[keep], msg.radii[keep]))
+        if parts:
+            self.obstacle_ticks += 1  # ticks with disks from the bus
+        coast = self.coast_paths(fresh)
+        if coast is not None:
+            parts.append(coast)
+            self.coast_path_ticks += 1
         if not parts:
             return None
-        self.obstacle_ticks += 1
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
     def on_clock(self, msg: ClockMsg) -> None:

@@ -241,3 +241,34 @@ def test_a_robot_lost_for_more_than_a_second_loses_its_goal_and_rejoins(node, ep
     # never touched, and avoided closely (robot 1 heads straight through it otherwise)
     assert 2 * epuck.radius - 1e-3 <= gap < 3 * epuck.radius, gap
     assert cmds.v[1] != 0.0 or cmds.w[1] != 0.0  # driving again
+
+
+def test_a_stale_robots_coast_path_is_avoided_not_only_its_coasted_pose(node, epuck):
+    """Campaign episode 11: robot 2 lost its detections and was stopped, but the tracker
+    coasted its track on at the old velocity, 45 mm past where it stood; the planner avoided
+    only the coasted pose and another robot drove into the real one. The segment from the
+    last detection to the coasted pose is covered by disks at most half a radius apart."""
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False)
+    p.on_poses(_poses(START, 1.0))
+    assert p.coast_paths(p.fresh(1.0)) is None  # everybody fresh: nothing
+    coasted = START.copy()
+    coasted[1, :2] += [0.0, -0.045]  # the coast ran 45 mm on
+    p.on_poses(_poses(coasted, 1.3, age=[0.0, 0.3, 0.0, 0.0], frame=2))
+    fresh = p.fresh(1.3)
+    assert fresh.tolist() == [True, False, True, True]
+    positions, velocities, radii = p.coast_paths(fresh)
+    # from the last detection towards the coasted pose, at most r/2 apart, the coasted end
+    # itself being the robot's own disk
+    np.testing.assert_allclose(positions[0], START[1, :2])
+    gaps = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+    assert positions.shape == (2, 2) and np.all(gaps <= 0.5 * epuck.radius + 1e-12)
+    assert np.linalg.norm(positions[-1] - coasted[1, :2]) <= 0.5 * epuck.radius + 1e-12
+    assert np.all(velocities == 0.0) and np.all(radii == epuck.radius)
+    # they reach the planner with the bus's disks, and are counted
+    moving = p.moving_obstacles(1.3, fresh)
+    assert moving is not None and moving[0].shape == (2, 2) and p.obstacle_ticks == 0
+    p.step(0, 1.3)
+    assert p.coast_path_ticks == 2  # the call above and the tick
+    # detected again: fresh, no path
+    p.on_poses(_poses(START, 1.4, frame=3))
+    assert p.coast_paths(p.fresh(1.4)) is None
