@@ -199,7 +199,14 @@ def test_full_loop_campaign_realistic_camera_with_pickups(epuck, campaign, chunk
     failures = []
     for index in range(chunk, episodes, CHUNKS):
         episode = draw_episode(index, campaign=campaign)
-        result, perturbed_at = run_episode(epuck, episode)
+        try:
+            result, perturbed_at = run_episode(epuck, episode)
+        except Exception as e:  # noqa: BLE001 - listed with the others, the chunk goes on
+            failures.append((episode.index, "raised", repr(e)))
+            if log_path:
+                with open(log_path, "a") as f:
+                    f.write(json.dumps({"index": episode.index, "raised": repr(e)}) + "\n")
+            continue
         if log_path:
             log_episode(log_path, episode, result, perturbed_at)
         failures += failures_of(result, episode, perturbed_at)
