@@ -24,7 +24,7 @@ from planner.control import (
     preferred_velocity,
 )
 from planner.failures import FailureDetector
-from planner.goals import Goals, generate_goals
+from planner.goals import CapacityError, Goals, generate_goals
 from planner.nhorca import nh_orca, warm_up
 from planner.obstacles import MovingObstacles, ObstacleSet, as_obstacle_set
 from planner.pathing import GoalPaths, Paths
@@ -316,24 +316,42 @@ class Planner:
         inside = self._static_in_patterns(static)
         # Robots that died inside a pattern take part in drawing it: make goals for them too,
         # hand them the goals nearest to where they stand, and give the rest to the others.
-        goals = generate_goals(
-            self.patterns,
-            n_active + int(inside.sum()),
-            seed=self.seed,
-            min_spacing=self.robot.min_goal_spacing,
-        )
+        need = n_active + int(inside.sum())
+        goals = self._goals_for_count(need, positions.shape[0])
+        if goals.positions.shape[0] > need:
+            # more goals than robots (the count asked for did not fit): the robots that draw
+            # keep the goals nearest to them
+            drawing = np.vstack([positions[active, :2], static[inside, :2]])
+            keep = np.sort(assign_goals_partial(drawing, goals.positions))
+            goals = Goals(goals.positions[keep], goals.pattern[keep], goals.colors[keep])
         if inside.any():
             taken = assign_goals_partial(static[inside], goals.positions)
             keep = np.setdiff1d(np.arange(goals.positions.shape[0]), taken)
             goals = Goals(goals.positions[keep], goals.pattern[keep], goals.colors[keep])
         if static.shape[0]:
             goals = Goals(
-                _clear_of(goals.positions, static, self.robot.min_goal_spacing),
+                _clear_of(goals.positions, static[:, :2], self.robot.min_goal_spacing),
                 goals.pattern,
                 goals.colors,
             )
         self.goals = goals
         self._goals_for = key
+
+    def _goals_for_count(self, count: int, fleet: int) -> Goals:
+        """Goals for ``count`` robots at the minimum spacing. A Lloyd run's capacity is not
+        monotonic in the count (a campaign disk held 22, 24 and 26 robots but not 23, and the
+        planner tick that regenerated goals for 23 after a loss raised): when ``count`` does
+        not fit, the goals of the next count up to the fleet's (+ 2) that does (the caller
+        keeps ``count`` of them)."""
+        spacing = self.robot.min_goal_spacing
+        last = max(count, fleet) + 2
+        for k in range(count, last + 1):
+            try:
+                return generate_goals(self.patterns, k, seed=self.seed, min_spacing=spacing)
+            except CapacityError:
+                if k == last:
+                    raise
+        raise AssertionError("unreachable")
 
     def _static_in_patterns(self, static: np.ndarray) -> np.ndarray:
         if static.shape[0] == 0:
@@ -369,8 +387,36 @@ def assign_goals_partial(robots: np.ndarray, goals: np.ndarray) -> np.ndarray:
 
 
 def _clear_of(goals: np.ndarray, obstacles: np.ndarray, clearance: float) -> np.ndarray:
+    """Goals (m, 2) m moved at least ``clearance`` m from the static robots ``obstacles``
+    (k, 2) and from one another.
+
+    Each goal within ``clearance`` of a static robot is pushed radially out to it; a push can
+    bring two goals closer than ``clearance`` (a campaign goal pushed 0.093 m from its
+    neighbour's, below the 0.11 m spacing: two robots that could not both reach their goals),
+    so pairs that are too close are then spread apart symmetrically, and the static pushes
+    applied again, for up to 50 rounds (a few suffice: the overlaps are millimetres)."""
+    from scipy.spatial import cKDTree
+
+    out = _push_out(goals.copy(), obstacles, clearance)
+    for _ in range(50):
+        pairs = cKDTree(out).query_pairs(clearance * (1.0 - 1e-9), output_type="ndarray")
+        if pairs.shape[0] == 0:
+            break
+        i, j = pairs[:, 0], pairs[:, 1]
+        delta = out[i] - out[j]
+        dist = np.maximum(np.linalg.norm(delta, axis=1), 1e-9)
+        # each goal of a pair moves half the shortfall, plus 1 % so the round makes progress
+        shift = delta / dist[:, None] * (0.505 * (clearance - dist))[:, None]
+        move = np.zeros_like(out)
+        np.add.at(move, i, shift)
+        np.add.at(move, j, -shift)
+        out = _push_out(out + move, obstacles, clearance)
+    return out
+
+
+def _push_out(goals: np.ndarray, obstacles: np.ndarray, clearance: float) -> np.ndarray:
     """Push goals radially out of ``clearance`` around static obstacles (k, 2)."""
-    out = goals.copy()
+    out = goals
     delta = out[:, None, :] - obstacles[None, :, :]
     dist = np.linalg.norm(delta, axis=2)
     close = dist < clearance
@@ -378,5 +424,6 @@ def _clear_of(goals: np.ndarray, obstacles: np.ndarray, clearance: float) -> np.
         return out
     gi, oi = np.nonzero(close)
     d = np.maximum(dist[gi, oi], 1e-9)
+    out = out.copy()
     out[gi] = obstacles[oi] + delta[gi, oi] / d[:, None] * clearance
     return out
