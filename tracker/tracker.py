@@ -28,6 +28,11 @@ from tracker.tracks import TrackConfig, TrackManager, wrap_angle
 log = logging.getLogger(__name__)
 
 
+# m: a lost robot's LEDs lie within this of its last pose: the LEDs' offsets from the centre
+# (up to ~25 mm) plus how far the track coasted on past where the robot stopped (45 mm seen)
+LOST_ROBOT_REACH = 0.08
+
+
 @dataclass(frozen=True)
 class TrackedPoses:
     """The tracker's output for one frame.
@@ -198,6 +203,12 @@ class Tracker:
             if len(pairs):
                 with_c = (pairs.c_a >= 0) | (pairs.c_b >= 0)
                 robot_end[pairs.ends[with_c].ravel()] = True
+                # the blobs at a pair's C places too: a robot standing still and not yet
+                # identified would otherwise have its C LED learned after learn_time, then its
+                # C is unreadable in the zone (no ID, ever) and its R and F follow
+                for c in (pairs.c_a, pairs.c_b):
+                    robot_end[c[(c >= 0) & ~pairs.hot_end]] = True
+            robot_end |= self._near_lost_robots(xy)
             self.hot_spots.update(stamp, xy, ~used, robot_end, self._arena_cov(blobs, ~used))
         self._retire(lost)
         if self.decoder.capacity < self.tracks.capacity:
@@ -206,6 +217,23 @@ class Tracker:
         self.decoder.push(stamp, samples, self.tracks.alive)
         self.counters.swaps_repaired = self.decoder.repairs
         return self._report(index, stamp, self._anonymous(used) if image is not None else None)
+
+    def _near_lost_robots(self, xy: np.ndarray) -> np.ndarray:
+        """(b,) bool: blobs within ``LOST_ROBOT_REACH`` of where a robot off its track was last
+        seen. A robot whose track is lost stands still there (the planner stops it), and its
+        LEDs, strays now, must not be learned as reflections: campaign episode 34 had a robot
+        put down and lost, standing visible for 14 s, learned as three hot spots and never
+        tracked again. Such blobs restart their count like a robot's own (tracker.hotspots)."""
+        tr = self.tracks
+        code = self.decoder.lock_code[: tr.capacity]  # the decoder grows after this frame's births
+        on_track = np.zeros(self.ids.size, dtype=bool)
+        on_track[code[tr.alive[: code.size] & (code >= 0)]] = True
+        lost = self.known & ~on_track
+        if not lost.any() or xy.shape[0] == 0:
+            return np.zeros(xy.shape[0], dtype=bool)
+        at = self.last_pose[lost, :2]  # (l, 2) m
+        d = np.linalg.norm(xy[:, None, :] - at[None, :, :], axis=2)
+        return d.min(axis=1) < LOST_ROBOT_REACH
 
     def _anonymous(self, used: np.ndarray) -> np.ndarray:
         """(a, 3) robot-shaped detections of this frame without a verified ID (TrackedPoses)."""

@@ -108,3 +108,75 @@ def test_c_read_in_a_hot_zone_is_unknown_and_a_hot_end_coasts():
         seen.append(tm.t_seen[0] == k * DT)
     # every hot_coast (0.2 s) it takes the measurement: a robot parked there is never lost
     assert 5 <= sum(seen) <= 8 and not any(seen[:4])
+
+
+def _still_robot_frames(seconds: float, occlusions=(), *, seed: int = 5):
+    """Realistic frames of 3 robots standing still, from t = 0."""
+    from simrobots.camera import SimCamera
+    from simrobots.camera_effects import realistic
+    from swarmstage.config import load_arena
+    from tracker.camera_model import CameraModel
+    from tracker.ledcode import codes_as_arrays, generate_codebook
+
+    model = CameraModel(load_arena().camera)
+    codes = generate_codebook(3, length=None)
+    poses = np.array([[-0.3, 0.1, 0.3], [0.2, -0.2, 2.0], [0.35, 0.3, -1.0]])
+    cam = SimCamera(
+        model, codes_as_arrays(codes), 1 / 15, seed=seed, profile=realistic(),
+        occlusions=list(occlusions),
+    )  # fmt: skip
+    frames = [cam.capture(poses, k * DT, k) for k in range(int(seconds / DT))]
+    return model, codes, poses, [f for f in frames if f is not None]
+
+
+def test_a_lost_robot_standing_where_it_was_is_not_learned_and_is_found_again():
+    """A robot whose track was lost stands still where it was (the planner stops it). Robot 1
+    is hidden from 1.5 s to 2.5 s (its track lost after the 0.5 s coast), then R and F show
+    again but its C LED stays covered until 5.5 s, 3 s: longer than learn_time (2 s). Its R and
+    F, strays all that time, must not be learned as reflections (they would hide it for good);
+    once C shows again its ID locks again."""
+    from simrobots.camera import Occlusion
+    from tracker.tracker import Tracker
+
+    hide = (Occlusion(0, 1.5, 2.5), Occlusion(0, 2.5, 5.5, leds="C"))
+    model, codes, poses, frames = _still_robot_frames(8.0, hide)
+    trk = Tracker(model, codes, [1, 2, 3], 1 / 15, fps=30.0, exposure=0.008)
+    lost = back = None
+    for f in frames:
+        out = trk.process(f)
+        row = out.locked & (out.ids == 1) & (out.age == 0.0)
+        if f.stamp > 1.5 and lost is None and not (out.valid & (out.ids == 1)).any():
+            lost = f.stamp
+        if f.stamp > 5.5 and back is None and row.any():
+            back = f.stamp
+    assert lost is not None and 1.9 < lost < 2.2, lost  # the 0.5 s coast, then lost
+    leds = led_positions(poses[:1]).reshape(-1, 2)
+    spots = trk.hot_spots.spots
+    assert len(spots) == 0 or np.linalg.norm(spots[:, None] - leds[None], axis=2).min() > 0.03
+    assert back is not None and back < 7.5, back  # found again within 2 s of C showing
+
+
+def test_a_robot_standing_still_unidentified_longer_than_learn_time_is_still_found():
+    """Full-loop campaign episode 34: a robot standing still (the planner stops robots it is not
+    sure of) that the tracker did not identify within learn_time had its C LED learned as a
+    reflection, then C was unreadable in the zone and R and F followed: invisible for good.
+    With learn_time (0.3 s) shorter than the time an ID takes to lock (~1 s), the tracker on
+    realistic frames must still lock every robot, and learn no spot on them."""
+    from tracker.tracker import Tracker
+
+    model, codes, poses, frames = _still_robot_frames(4.0)
+    trk = Tracker(
+        model, codes, [1, 2, 3], 1 / 15, fps=30.0, exposure=0.008,
+        hot_spots=HotSpotConfig(learn_time=0.3),
+    )  # fmt: skip
+    locked_at = None
+    for f in frames:
+        out = trk.process(f)
+        if locked_at is None and out.locked.sum() == 3:
+            locked_at = f.stamp
+    assert locked_at is not None and locked_at > 0.3, locked_at
+    np.testing.assert_array_equal(np.sort(out.ids[out.locked]), [1, 2, 3])
+    leds = led_positions(poses).reshape(-1, 2)
+    spots = trk.hot_spots.spots
+    if len(spots):
+        assert np.linalg.norm(spots[:, None] - leds[None], axis=2).min() > 0.03
