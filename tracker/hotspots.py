@@ -12,7 +12,11 @@ tracked robot driving over the spot keeps its track.
 
 A robot standing still is not learned: its R and F blobs are ends of an R/F pair with a C LED
 beside one of them, and every codeword lights C at least every 4 bits, so those blobs never stay
-strays long enough (any blob at the end of such a pair restarts its count). A hot spot not seen
+strays long enough (any blob at the end of such a pair restarts its count). The tracker also
+restarts the count of the blobs at a pair's C places (C of a robot not yet identified) and of
+every blob within 8 cm of where a robot off its track was last seen (``Tracker._near_lost_robots``:
+a lost robot stands still where it was, and once its LEDs were learned it was never found
+again). A hot spot not seen
 for ``forget_time`` is forgotten (the lamp was switched off, a robot parked on it).
 
 All positions in arena metres; vectorised over blobs and spots (a compiled grid search per
