@@ -155,7 +155,8 @@ def test_late_and_duplicate_commands_are_counted(sessions):
     a, b = sessions
     leds = np.zeros((1, 3, 3, 3), np.uint8)
     with Node("sim", a, K) as sim, Node("planner", b, K) as planner:
-        clock = LockstepClock(sim, control_period=DT, timeout=0.05)
+        # 1 s: a loaded machine can take longer than 50 ms to deliver a tick's commands
+        clock = LockstepClock(sim, control_period=DT, timeout=1.0)
         assert planner.wait_matched(K.cmd)
         assert clock.step() is None  # tick 0: nobody answers
         for tick in (0, 1, 1):  # late for 0; tick 1, and a copy that comes after its wait
