@@ -47,6 +47,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from simrobots import render_kernels as K
 from tracker.camera_model import CameraLike, CameraModel
 
 
@@ -346,14 +347,18 @@ class RealisticRenderer:
         return img.astype(np.uint8)
 
     def _build_bank(self, fresh: bool) -> None:
-        """The bank: noisy background frames before (``pre``) and after (``post``) JPEG."""
+        """The bank: noisy background frames before (``pre``, padded to whole blocks) and after
+        (``post``, cropped to the image width: a frame's 8-row bands are contiguous) JPEG."""
         n = 1 if fresh else self.bank_frames
         self.fresh = fresh
         self.pre = np.empty((n, self.Hp, self.Wp), np.uint8)
-        self.post = np.empty_like(self.pre)
+        self.post = np.empty((n, self.Hp, self.width), np.uint8)
         for b in range(n):
-            self.pre[b] = self._noisy(self._bank_rng)
-            self.post[b] = self._compress(self.pre[b])
+            self._fill_bank(b)
+
+    def _fill_bank(self, b: int) -> None:
+        self.pre[b] = self._noisy(self._bank_rng)
+        self.post[b] = self._compress(self.pre[b])[:, : self.width]
 
     def _compress(self, image: np.ndarray) -> np.ndarray:
         q = self.profile.jpeg_quality
@@ -370,6 +375,8 @@ class RealisticRenderer:
         bloom_uv: np.ndarray,
         bloom: np.ndarray,
         radius_px: np.ndarray | None = None,
+        *,
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
         """One frame. Spots: ``uv`` (S, m, 2) sub-exposure centres (pixels) of m spots,
         ``weight`` (S, m) the fraction of the exposure each sub-exposure is lit (sums to the lit
@@ -377,108 +384,85 @@ class RealisticRenderer:
         the core's size (a dimmer LED makes a smaller saturated disc), ``radius_px`` (m,) the
         core's half-intensity radius at ``nominal`` (default the profile's
         ``led_spot_radius_px``); ``bloom_uv`` (m, 2), ``bloom`` (m,) the bloom's centre and
-        peak exposure. Returns (H, W) uint8."""
+        peak exposure. Returns (H, W) uint8: ``out`` when given (a C-contiguous (H, W) uint8
+        array the frame is written into), else a new array."""
         p = self.profile
         B = JPEG_BLOCK
+        if out is None:
+            out = np.empty((self.height, self.width), np.uint8)
+        elif (
+            out.shape != (self.height, self.width)
+            or out.dtype != np.uint8
+            or not out.flags.c_contiguous
+        ):
+            raise ValueError(
+                f"out must be a C-contiguous ({self.height}, {self.width}) uint8 array"
+            )
         rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
         if self.fresh:
-            self.pre[0] = self._noisy(self._bank_rng)
-            self.post[0] = self._compress(self.pre[0])
-        frame = self.post.reshape(-1, self.H8, B, self.Wp)[rows, np.arange(self.H8)]
-        frame = frame.reshape(self.Hp, self.Wp)
+            self._fill_bank(0)
+        self._background(rows, out)
         m = gain.shape[0]
         ok = np.all(np.isfinite(uv), axis=(0, 2)) & np.all(np.isfinite(bloom_uv), axis=1)
         centre = np.where(ok[:, None], bloom_uv, 0.0)
         ok &= (centre[:, 0] > -30) & (centre[:, 0] < self.width + 30)
         ok &= (centre[:, 1] > -30) & (centre[:, 1] < self.height + 30)
         if m == 0 or not ok.any():
-            return np.ascontiguousarray(frame[: self.height, : self.width])
+            return out
         if radius_px is None:
             radius_px = np.full(m, p.led_spot_radius_px)
         uv, weight, gain, nominal = uv[:, ok], weight[:, ok], gain[ok], nominal[ok]
         bloom_uv, bloom, radius_px = bloom_uv[ok], bloom[ok], np.asarray(radius_px)[ok]
-        m = gain.shape[0]
         sigma = radius_px / np.sqrt(
             2.0 * np.log(np.maximum(nominal, 1.01 * math.log(2.0)) / math.log(2.0))
         )
-        sb = p.bloom_sigma_px
         floor = 4e-3  # exposure below which a spot's tail is cut (~1 grey level)
         reach_core = float(np.max(sigma * np.sqrt(2 * np.log(np.maximum(gain, 1.0) / floor))))
         spread = float(np.max(np.abs(uv - bloom_uv[None])))
         Rc = int(math.ceil(reach_core + spread))
         top = float(bloom.max()) if p.bloom_fraction > 0 else 0.0
+        sb = p.bloom_sigma_px
         Rb = int(math.ceil(sb * math.sqrt(2 * math.log(top / floor)))) if top > floor else 0
-        R = max(Rc, Rb)
-        base = np.rint(bloom_uv).astype(np.int64)  # (m, 2)
-        # the core: separable Gaussians, (m, S, P) profiles along u and v summed over the
-        # sub-exposures; (m, P(v), P(u)) patches
-        off = np.arange(-Rc, Rc + 1)
-        uvt = uv.transpose(1, 0, 2)
-        du = (base[:, None, 0, None] + off - uvt[:, :, 0, None]).astype(np.float32)
-        dv = (base[:, None, 1, None] + off - uvt[:, :, 1, None]).astype(np.float32)
-        s2 = (-0.5 / sigma**2).astype(np.float32)[:, None, None]
-        gu = np.exp(du * du * s2) * (weight.T * gain[:, None]).astype(np.float32)[:, :, None]
-        gv = np.exp(dv * dv * s2)
-        core = gv[:, 0, :, None] * gu[:, 0, None, :]
-        for k in range(1, gu.shape[1]):
-            core += gv[:, k, :, None] * gu[:, k, None, :]
-        patches = [(off, core)]
-        if Rb > 0:
-            offb = np.arange(-Rb, Rb + 1)
-            bu = (base[:, 0, None] + offb - bloom_uv[:, 0, None]).astype(np.float32)
-            bv = (base[:, 1, None] + offb - bloom_uv[:, 1, None]).astype(np.float32)
-            k = np.float32(-0.5 / (sb * sb))
-            hu = np.exp(bu * bu * k) * bloom.astype(np.float32)[:, None]
-            hv = np.exp(bv * bv * k)
-            patches.append((offb, hv[:, :, None] * hu[:, None, :]))
-        # the 8x8 blocks the spots touch
+        base = np.rint(bloom_uv).astype(np.int64)  # (m, 2): every patch is centred here
+        # the 8x8 blocks the spots touch, and each one's place in the exposure buffer
         mask = np.zeros(self.H8 * self.W8, bool)
-        b0u, b1u = np.clip(base[:, 0] - R, 0, self.width - 1) // B, np.clip(
-            base[:, 0] + R, 0, self.width - 1) // B  # fmt: skip
-        b0v, b1v = np.clip(base[:, 1] - R, 0, self.height - 1) // B, np.clip(
-            base[:, 1] + R, 0, self.height - 1) // B  # fmt: skip
-        span = int(max((b1u - b0u).max(), (b1v - b0v).max())) + 1
-        k_ = np.arange(span)
-        bu_, bv_ = b0u[:, None] + k_, b0v[:, None] + k_
-        good = (bv_ <= b1v[:, None])[:, :, None] & (bu_ <= b1u[:, None])[:, None, :]
-        mask[(bv_[:, :, None] * self.W8 + bu_[:, None, :])[good]] = True
+        K.mark_blocks(base, max(Rc, Rb), self.width, self.height, self.W8, mask)
         blocks = np.flatnonzero(mask)
         nb = blocks.size
-        # every patch pixel's place in the touched blocks (pixels off the image go to a spare
-        # block past the end); exposures of overlapping spots add
-        slot = np.zeros(self.H8 * self.W8, np.int32)
-        slot[blocks] = np.arange(nb, dtype=np.int32) * (B * B)
-        where, values = [], []
-        for o, patch in patches:
-            pu, pv = (
-                (base[:, 0, None] + o).astype(np.int32),
-                (base[:, 1, None] + o).astype(np.int32),
-            )
-            pv_c, pu_c = np.clip(pv, 0, self.height - 1), np.clip(pu, 0, self.width - 1)
-            row = np.where((pv == pv_c), pv_c // B * self.W8, -(1 << 28))
-            col = np.where((pu == pu_c), pu_c // B, -(1 << 28))
-            block = row[:, :, None] + col[:, None, :]
-            spare = block < 0
-            idx = slot[np.where(spare, 0, block)]
-            idx += (pv_c % B * B)[:, :, None] + (pu_c % B)[:, None, :]
-            idx[spare] = nb * B * B
-            where.append(idx.ravel())
-            values.append(patch.ravel())
-        E = np.bincount(np.concatenate(where), np.concatenate(values), minlength=(nb + 1) * B * B)[
-            : nb * B * B
-        ].astype(np.float32)
-        by, bx = blocks // self.W8, blocks % self.W8
-        signal = np.float32(255.0) * -np.expm1(-E.reshape(nb, B, B))
-        pre = self.pre.reshape(-1, self.H8, B, self.W8, B)[rows[by], by, :, bx, :]
-        val = pre.astype(np.float32) + signal
+        slot = np.full(self.H8 * self.W8, -1, np.int64)
+        slot[blocks] = np.arange(nb, dtype=np.int64) * (B * B)
+        # exposures of the core over the sub-exposures and of the bloom; overlapping spots add
+        E = np.zeros(nb * B * B)
+        peak = np.ascontiguousarray(weight * gain[None, :], np.float64)
+        K.expose_spots(E, slot, self.W8, self.width, self.height, base,
+                       np.ascontiguousarray(uv, np.float64), peak, sigma.astype(np.float64),
+                       Rc, np.ascontiguousarray(bloom_uv, np.float64),
+                       bloom.astype(np.float64) if Rb > 0 else np.zeros(bloom.shape[0]),
+                       float(sb), Rb)  # fmt: skip
+        # the sensor's response and shot noise, the background under it, JPEG of those blocks
+        # (a mosaic), into the frame
+        signal = np.float32(255.0) * -np.expm1(-E.astype(np.float32))
         if p.shot_noise_grey2_per_grey > 0:
-            z = self._shot_slice(signal.size).reshape(signal.shape)
-            val += np.sqrt(np.float32(p.shot_noise_grey2_per_grey) * signal) * z
-        np.clip(val, 0.0, 255.0, out=val)
-        val += np.float32(0.5)
-        blk = self._compress_blocks(val.astype(np.uint8))
-        frame.reshape(self.H8, B, self.W8, B)[by, :, bx, :] = blk
-        return np.ascontiguousarray(frame[: self.height, : self.width])
+            z = self._shot_slice(signal.size)
+            signal += np.sqrt(np.float32(p.shot_noise_grey2_per_grey) * signal) * z
+        cols = min(nb, 64)
+        mosaic = np.zeros((-(-nb // cols) * B, cols * B), np.uint8)
+        K.sensor_blocks(signal, blocks, rows, self.pre, self.W8, cols, mosaic)
+        if p.jpeg_quality > 0:
+            mosaic = _jpeg(mosaic, p.jpeg_quality)
+        K.place_blocks(mosaic, blocks, self.W8, cols, out)
+        return out
+
+    def _background(self, rows: np.ndarray, out: np.ndarray) -> None:
+        """out (H, W) <- 8-row band ``b`` of bank frame ``rows[b]`` after JPEG: one pass over
+        the frame (contiguous bands, ``np.take``)."""
+        B = JPEG_BLOCK
+        full = self.height // B
+        bands = self.post.reshape(-1, B * self.width)
+        pick = rows * self.H8 + np.arange(self.H8)
+        np.take(bands, pick[:full], axis=0, out=out[: full * B].reshape(full, B * self.width))
+        if full < self.H8:
+            out[full * B :] = self.post[rows[full], full * B : self.height]
 
     def _shot_slice(self, size: int) -> np.ndarray:
         z = self._z

@@ -1,0 +1,163 @@
+"""Compiled (numba, cached on disk, GIL released) kernels of the realistic renderer
+(simrobots.camera_effects.RealisticRenderer; docs/architecture.md section 14).
+
+A realistic frame is a background from the bank plus the 8x8 JPEG blocks the LEDs touch. In
+numpy the per-LED work (the point spread of every spot, sub-exposure by sub-exposure, scattered
+into the touched blocks) cost ~40 ms a frame at 200 robots, most of it index arithmetic and
+``bincount``; here each spot's separable profiles are evaluated once and its patch is added into
+the block buffer directly, and the background bands are copied straight into the output frame
+(one pass over the frame). The kernels release the GIL, so in the simulator the tracker's and
+the planner's threads keep running while a frame renders.
+
+Layouts: frames (H, W) uint8 row-major; the bank (k, Hp, Wp) uint8 padded to whole 8x8 blocks;
+the block grid H8 x W8, block ``b`` at row ``b // W8``, column ``b % W8``; the exposure buffer
+E (nb * 64,) float64, block ``i`` of the touched list at ``E[64 i : 64 (i + 1)]`` row-major.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+B = 8  # JPEG block size
+
+
+@numba.njit(cache=True, nogil=True)
+def mark_blocks(base: np.ndarray, reach: int, width: int, height: int, W8: int, mask: np.ndarray):
+    """mask (H8 * W8,) bool: set the blocks within ``reach`` px (a box, clipped to the image)
+    of the spot centres ``base`` (m, 2) int64 pixels (u, v)."""
+    for i in range(base.shape[0]):
+        u0 = min(max(base[i, 0] - reach, 0), width - 1) // B
+        u1 = min(max(base[i, 0] + reach, 0), width - 1) // B
+        v0 = min(max(base[i, 1] - reach, 0), height - 1) // B
+        v1 = min(max(base[i, 1] + reach, 0), height - 1) // B
+        for bv in range(v0, v1 + 1):
+            for bu in range(u0, u1 + 1):
+                mask[bv * W8 + bu] = True
+
+
+@numba.njit(cache=True, nogil=True)
+def expose_spots(
+    E: np.ndarray,
+    slot: np.ndarray,
+    W8: int,
+    width: int,
+    height: int,
+    base: np.ndarray,
+    uv: np.ndarray,
+    peak: np.ndarray,
+    sigma: np.ndarray,
+    Rc: int,
+    bloom_uv: np.ndarray,
+    bloom: np.ndarray,
+    bloom_sigma: float,
+    Rb: int,
+) -> None:
+    """Add every spot's exposure into the touched blocks E (module docstring).
+
+    Spot i, centred on the pixel ``base[i]`` (m, 2) int64: its core over the (2 Rc + 1)^2 patch,
+    the sum over the S sub-exposures of ``peak[s, i] * exp(-r^2 / (2 sigma[i]^2))`` around
+    ``uv[s, i]`` ((S, m, 2) px; peak (S, m): the lit fraction times the peak exposure), and its
+    bloom over the (2 Rb + 1)^2 patch, ``bloom[i] * exp(-r^2 / (2 bloom_sigma^2))`` around
+    ``bloom_uv[i]``. Pixels off the image are dropped; ``slot`` (H8 * W8,) int64 gives the
+    offset in E of every touched block (every pixel of the patches inside the image lies in
+    one)."""
+    m = base.shape[0]
+    S = uv.shape[0]
+    P = 2 * Rc + 1
+    gu = np.empty((S, P))
+    gv = np.empty((S, P))
+    Pb = 2 * Rb + 1
+    hu = np.empty(Pb)
+    hv = np.empty(Pb)
+    kb = -0.5 / (bloom_sigma * bloom_sigma)
+    for i in range(m):
+        bu = base[i, 0]
+        bv = base[i, 1]
+        k = -0.5 / (sigma[i] * sigma[i])
+        for s in range(S):
+            for j in range(P):
+                du = bu - Rc + j - uv[s, i, 0]
+                dv = bv - Rc + j - uv[s, i, 1]
+                gu[s, j] = math.exp(du * du * k) * peak[s, i]
+                gv[s, j] = math.exp(dv * dv * k)
+        for jv in range(P):
+            y = bv - Rc + jv
+            if y < 0 or y >= height:
+                continue
+            row = (y // B) * W8
+            inner = (y % B) * B
+            for ju in range(P):
+                x = bu - Rc + ju
+                if x < 0 or x >= width:
+                    continue
+                acc = 0.0
+                for s in range(S):
+                    acc += gv[s, jv] * gu[s, ju]
+                E[slot[row + x // B] + inner + x % B] += acc
+        if Rb <= 0 or bloom[i] <= 0.0:
+            continue
+        for j in range(Pb):
+            du = bu - Rb + j - bloom_uv[i, 0]
+            dv = bv - Rb + j - bloom_uv[i, 1]
+            hu[j] = math.exp(du * du * kb) * bloom[i]
+            hv[j] = math.exp(dv * dv * kb)
+        for jv in range(Pb):
+            y = bv - Rb + jv
+            if y < 0 or y >= height:
+                continue
+            row = (y // B) * W8
+            inner = (y % B) * B
+            for ju in range(Pb):
+                x = bu - Rb + ju
+                if x < 0 or x >= width:
+                    continue
+                E[slot[row + x // B] + inner + x % B] += hv[jv] * hu[ju]
+
+
+@numba.njit(cache=True, nogil=True)
+def sensor_blocks(
+    signal: np.ndarray,
+    blocks: np.ndarray,
+    rows: np.ndarray,
+    pre: np.ndarray,
+    W8: int,
+    cols: int,
+    mosaic: np.ndarray,
+) -> None:
+    """The sensor's grey levels of the touched blocks, tiled into ``mosaic`` (block i at tile
+    row i // cols, column i % cols): the background before JPEG (bank frame ``rows[band]`` of
+    ``pre``) plus ``signal`` (nb * 64,) float32 (the response to the LEDs' exposure and its
+    shot noise), clipped and rounded to uint8."""
+    zero = np.float32(0.0)
+    full = np.float32(255.0)
+    half = np.float32(0.5)
+    for i in range(blocks.shape[0]):
+        by = blocks[i] // W8
+        bx = blocks[i] % W8
+        src = pre[rows[by]]
+        ty = (i // cols) * B
+        tx = (i % cols) * B
+        q = i * B * B
+        for y in range(B):
+            for x in range(B):
+                val = np.float32(src[by * B + y, bx * B + x]) + signal[q]
+                mosaic[ty + y, tx + x] = np.uint8(min(max(val, zero), full) + half)
+                q += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def place_blocks(mosaic: np.ndarray, blocks: np.ndarray, W8: int, cols: int, out: np.ndarray):
+    """out (H, W) uint8 <- the blocks of ``mosaic`` (tiled as in :func:`sensor_blocks`), cropped
+    to the frame."""
+    H, W = out.shape
+    for i in range(blocks.shape[0]):
+        y0 = (blocks[i] // W8) * B
+        x0 = (blocks[i] % W8) * B
+        ty = (i // cols) * B
+        tx = (i % cols) * B
+        for y in range(min(B, H - y0)):
+            for x in range(min(B, W - x0)):
+                out[y0 + y, x0 + x] = mosaic[ty + y, tx + x]
