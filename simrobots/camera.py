@@ -345,6 +345,7 @@ class SimCamera:
         *,
         index: int | None = None,
         pose_rate: np.ndarray | None = None,
+        out: np.ndarray | None = None,
     ) -> np.ndarray | None:
         """(H, W) uint8 frame of the robots at ``poses`` ((n, 3) m, rad, fleet order; a NaN row =
         robot absent) at time ``t`` (s, the middle of the exposure); None when the frame is
@@ -352,14 +353,17 @@ class SimCamera:
 
         Motion blur (a profile with an exposure time) needs the robots' motion: ``pose_rate``
         (n, 3) m/s, m/s, rad/s; when not given it is the difference to the previous call's
-        poses if that was at most 0.1 s earlier (the simulator renders every frame), else 0."""
+        poses if that was at most 0.1 s earlier (the simulator renders every frame), else 0.
+
+        ``out``: a C-contiguous (H, W) uint8 array to render into and return (the simulator
+        reuses one buffer: a fresh 10-Mpx array costs its page faults every frame)."""
         poses = self._poses(poses)
         rate = self._rate(poses, t, pose_rate)
         if self.is_dropped(index):
             self.dropped += 1
             return None
         if self._realistic is not None:
-            return self._paint_scene(self._render_realistic(poses, t, rate), t)
+            return self._paint_scene(self._render_realistic(poses, t, rate, out), t)
         uv, ids = self.spot_centres(poses, t)
         ruv, rradius, rgain = self.reflection_centres(t)
         radius = np.concatenate([np.full(uv.shape[0], self.led_spot_radius_px), rradius])
@@ -368,6 +372,9 @@ class SimCamera:
         # (jitter) gives a smaller saturated disc, as on the real sensor
         nominal = np.concatenate([np.full(uv.shape[0], self.led_gain), rgain * self.led_gain])
         img = self.render_spots(np.concatenate([uv, ruv]), radius, gain, nominal_gain=nominal)
+        if out is not None:
+            np.copyto(out, img)
+            img = out
         return self._paint_scene(img, t)
 
     def _rate(self, poses: np.ndarray, t: float, pose_rate: np.ndarray | None) -> np.ndarray:
@@ -384,7 +391,9 @@ class SimCamera:
         d[:, 2] = np.angle(np.exp(1j * d[:, 2]))
         return np.nan_to_num(d / dt)
 
-    def _render_realistic(self, poses: np.ndarray, t: float, rate: np.ndarray) -> np.ndarray:
+    def _render_realistic(
+        self, poses: np.ndarray, t: float, rate: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """Spots of every lit LED over the exposure (motion blur, blinking during it), their
         brightness (spread, fall-off with viewing angle, vignetting), then the renderer."""
         p = self.profile
@@ -424,12 +433,15 @@ class SimCamera:
         radius = np.concatenate(
             [np.full(m, p.led_spot_radius_px), [r.radius_px or p.led_spot_radius_px for r in refl]]
         )
-        return self._realistic.render(uv, weight, gain, nominal, mid_uv, bloom, radius)
+        return self._realistic.render(uv, weight, gain, nominal, mid_uv, bloom, radius, out=out)
 
-    def capture(self, poses: np.ndarray, t: float, index: int) -> Frame | None:
-        """:meth:`render` wrapped in a Frame (None when dropped). The stamp is ``t`` plus the
-        profile's stamp jitter (uniform in +-``stamp_jitter_s``; exactly ``t`` when 0)."""
-        image = self.render(poses, t, index=index)
+    def capture(
+        self, poses: np.ndarray, t: float, index: int, *, out: np.ndarray | None = None
+    ) -> Frame | None:
+        """:meth:`render` wrapped in a Frame (None when dropped; ``out`` as there). The stamp is
+        ``t`` plus the profile's stamp jitter (uniform in +-``stamp_jitter_s``; exactly ``t``
+        when 0)."""
+        image = self.render(poses, t, index=index, out=out)
         if image is None:
             return None
         return Frame(int(index), self.stamp(t), image)

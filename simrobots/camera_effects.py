@@ -465,10 +465,14 @@ class RealisticRenderer:
             out[full * B :] = self.post[rows[full], full * B : self.height]
 
     def _shot_slice(self, size: int) -> np.ndarray:
+        """``size`` standard normals read circularly from a random start in the shot-noise
+        bank (a view when they do not wrap)."""
         z = self._z
         start = int(self._shot_rng.integers(0, z.size))
         if start + size <= z.size:
             return z[start : start + size]
+        if size <= z.size:
+            return np.concatenate([z[start:], z[: size - (z.size - start)]])
         return np.resize(np.roll(z, -start), size)
 
     def _compress_blocks(self, blocks: np.ndarray) -> np.ndarray:

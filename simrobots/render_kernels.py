@@ -69,6 +69,7 @@ def expose_spots(
     P = 2 * Rc + 1
     gu = np.empty((S, P))
     gv = np.empty((S, P))
+    core = np.empty(P)
     Pb = 2 * Rb + 1
     hu = np.empty(Pb)
     hv = np.empty(Pb)
@@ -78,43 +79,61 @@ def expose_spots(
         bv = base[i, 1]
         k = -0.5 / (sigma[i] * sigma[i])
         for s in range(S):
-            for j in range(P):
-                du = bu - Rc + j - uv[s, i, 0]
-                dv = bv - Rc + j - uv[s, i, 1]
-                gu[s, j] = math.exp(du * du * k) * peak[s, i]
-                gv[s, j] = math.exp(dv * dv * k)
+            _gauss(gu[s], bu - Rc - uv[s, i, 0], k, peak[s, i])
+            _gauss(gv[s], bv - Rc - uv[s, i, 1], k, 1.0)
         for jv in range(P):
             y = bv - Rc + jv
             if y < 0 or y >= height:
                 continue
-            row = (y // B) * W8
-            inner = (y % B) * B
-            for ju in range(P):
-                x = bu - Rc + ju
-                if x < 0 or x >= width:
-                    continue
+            for j in range(P):
                 acc = 0.0
                 for s in range(S):
-                    acc += gv[s, jv] * gu[s, ju]
-                E[slot[row + x // B] + inner + x % B] += acc
+                    acc += gv[s, jv] * gu[s, j]
+                core[j] = acc
+            _add_row(E, slot, W8, y, bu - Rc, core, P, width, 1.0)
         if Rb <= 0 or bloom[i] <= 0.0:
             continue
-        for j in range(Pb):
-            du = bu - Rb + j - bloom_uv[i, 0]
-            dv = bv - Rb + j - bloom_uv[i, 1]
-            hu[j] = math.exp(du * du * kb) * bloom[i]
-            hv[j] = math.exp(dv * dv * kb)
+        _gauss(hu, bu - Rb - bloom_uv[i, 0], kb, bloom[i])
+        _gauss(hv, bv - Rb - bloom_uv[i, 1], kb, 1.0)
         for jv in range(Pb):
             y = bv - Rb + jv
-            if y < 0 or y >= height:
-                continue
-            row = (y // B) * W8
-            inner = (y % B) * B
-            for ju in range(Pb):
-                x = bu - Rb + ju
-                if x < 0 or x >= width:
-                    continue
-                E[slot[row + x // B] + inner + x % B] += hv[jv] * hu[ju]
+            if 0 <= y < height:
+                _add_row(E, slot, W8, y, bu - Rb, hu, Pb, width, hv[jv])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _gauss(out, d0, k, scale):  # noqa: ANN001
+    """out[j] = scale * exp(k (d0 + j)^2) for every j (k < 0), by the recurrence of the ratio
+    of neighbouring terms (three exponentials per profile instead of one per pixel)."""
+    if abs(k * (2.0 * d0 + 1.0)) > 600.0 or abs(2.0 * k) > 600.0:  # the ratios would overflow
+        for j in range(out.shape[0]):
+            d = d0 + j
+            out[j] = scale * math.exp(k * d * d)
+        return
+    g = scale * math.exp(k * d0 * d0)
+    r = math.exp(k * (2.0 * d0 + 1.0))
+    c = math.exp(2.0 * k)
+    for j in range(out.shape[0]):
+        out[j] = g
+        g *= r
+        r *= c
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _add_row(E, slot, W8, y, x_first, values, count, width, scale):  # noqa: ANN001
+    """E += scale * values[j] at pixel (x_first + j, y), j < count, within the image; block
+    by block (one slot look-up per 8 pixels)."""
+    row = (y // B) * W8
+    inner = (y % B) * B
+    x = max(x_first, 0)
+    end = min(x_first + count, width)
+    while x < end:
+        bx = x // B
+        stop = min((bx + 1) * B, end)
+        at = slot[row + bx] + inner - bx * B
+        for xx in range(x, stop):
+            E[at + xx] += scale * values[xx - x_first]
+        x = stop
 
 
 @numba.njit(cache=True, nogil=True)
@@ -158,6 +177,13 @@ def place_blocks(mosaic: np.ndarray, blocks: np.ndarray, W8: int, cols: int, out
         x0 = (blocks[i] % W8) * B
         ty = (i // cols) * B
         tx = (i % cols) * B
-        for y in range(min(B, H - y0)):
-            for x in range(min(B, W - x0)):
-                out[y0 + y, x0 + x] = mosaic[ty + y, tx + x]
+        ny = min(B, H - y0)
+        nx = min(B, W - x0)
+        if ny == B and nx == B:
+            for y in range(B):
+                for x in range(B):
+                    out[y0 + y, x0 + x] = mosaic[ty + y, tx + x]
+        else:
+            for y in range(ny):
+                for x in range(nx):
+                    out[y0 + y, x0 + x] = mosaic[ty + y, tx + x]

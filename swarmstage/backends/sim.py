@@ -115,8 +115,8 @@ def run_sim(
         monitor = run.core("monitor")
         if monitor is not None:
             sim.monitor = monitor.monitor
-            if nodes == "threads":
-                sim.timings = _timings(run)
+        if nodes == "threads":
+            sim.timings = _timings(run)
         ctx = SimContext(stack, sim, run)
         steps = len(show.show.steps)
 
@@ -156,6 +156,12 @@ def run_sim(
             "goals_missed": sim.goals_missed,
             "loop_ms_median": float(np.median(sim.loop_ms)) if sim.loop_ms else None,
         },
+        # wall ms per stage: the simulator's ("render", "publish", "world" per frame;
+        # "commands", "radio", "goals" per tick) and, in-process, the nodes' own per tick
+        # ("tracker node": the tick's last frame, "planner node", "radio node")
+        "stages": sim.stage_ms(),
+        "frames_shared_memory": sim.payload.shm_puts,
+        "frames_plain": sim.payload.plain_puts,
         "latency_ms": _latencies(sim, run),
         "safety": _safety(run),
         "firmware_frames": sim.bank.parser.frames,

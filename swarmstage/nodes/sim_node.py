@@ -30,9 +30,11 @@ from simrobots.world import World
 from swarmstage.bus import AliveWatcher
 from swarmstage.lockstep import LockstepClock
 from swarmstage.messages import (
+    FRAME_HEADER,
+    FRAME_MAGIC,
     NO_STEP,
+    VERSION,
     ClockMsg,
-    FrameMsg,
     GoalsMsg,
     ObstaclesMsg,
     PatternsMsg,
@@ -63,6 +65,69 @@ class PtyDongle:
                 os.close(fd)
             except OSError:
                 pass
+
+
+class FramePayload:
+    """The simulator's camera frames as bus payloads (the FrameMsg wire format: header, then
+    the (H, W) uint8 pixels row-major), built without a copy: the camera renders straight into
+    ``image``, a view into the payload buffer, and :meth:`stamp` writes the header in front.
+
+    :meth:`encode` (what ``Node.publish`` sends) hands the payload to zenoh through an explicit
+    shared-memory buffer (``zenoh.shm``): one copy into the buffer, none in the put. A plain
+    put of a frame makes two (and above the transport's 16 MiB SHM pool, e.g. the 26 MB frame
+    of a 6.7 m arena, it goes over TCP); docs/bus.md. When no SHM buffer can be had (the pool
+    busy, SHM unavailable) the payload goes as a plain put. The buffer is reused: encode the
+    frame before the next one is rendered (publishing does)."""
+
+    POOL_FRAMES = 4  # frames the SHM pool holds (in flight to slow subscribers)
+
+    def __init__(self, width: int, height: int, *, shared_memory: bool = True) -> None:
+        self.width, self.height = int(width), int(height)
+        self.size = FRAME_HEADER.size + self.width * self.height
+        self.payload = bytearray(self.size)
+        self.image = np.frombuffer(
+            self.payload, np.uint8, self.width * self.height, FRAME_HEADER.size
+        ).reshape(self.height, self.width)
+        self.frame = -1
+        self.shared_memory = shared_memory
+        self._provider = None
+        self.shm_puts = 0
+        self.plain_puts = 0
+
+    def stamp(self, frame: int, stamp: float) -> FramePayload:
+        """Write the header of frame ``frame`` (u32) stamped ``stamp`` (s) in front of the
+        pixels now in ``image``; returns self (the message to publish)."""
+        self.frame = int(frame)
+        FRAME_HEADER.pack_into(
+            self.payload, 0, FRAME_MAGIC, VERSION, self.width, self.height, self.frame, stamp
+        )
+        return self
+
+    def encode(self):  # noqa: ANN201 - zenoh.ZBytes or bytearray, both put as they are
+        buf = self._shm_buffer()
+        if buf is None:
+            self.plain_puts += 1
+            return self.payload
+        buf[0 : self.size] = self.payload
+        self.shm_puts += 1
+        import zenoh
+
+        return zenoh.ZBytes(buf)
+
+    def _shm_buffer(self):  # noqa: ANN202
+        if not self.shared_memory:
+            return None
+        try:
+            import zenoh.shm as shm
+
+            if self._provider is None:
+                self._provider = shm.ShmProvider.default_backend(self.POOL_FRAMES * self.size)
+            return self._provider.alloc(self.size, shm.GarbageCollect())
+        except Exception as e:  # noqa: BLE001 - SHM is an optimisation: fall back to a plain put
+            if self._provider is None:
+                log.info("frames without explicit shared memory: %s", e)
+                self.shared_memory = False
+            return None
 
 
 class SimNode:
@@ -133,7 +198,11 @@ class SimNode:
         self.frame = -1
         self.last_published = -1
         self.last_published_at = 0.0  # perf_counter when the last frame went out
-        self.last_frame_msg: FrameMsg | None = None
+        self.payload = FramePayload(camera.width, camera.height)
+        # wall seconds per stage of the loop (docs/benchmarks.md): per frame "render",
+        # "publish", "world" (motion and firmware); per tick "commands" (clock out -> the
+        # planner's commands in), "radio" (-> their SSR1 bytes at the firmware), "goals"
+        self.stages: dict[str, list[float]] = {}
         self.frame_at: dict[int, float] = {}  # tick -> perf_counter of the frame it answers
         self.alive: AliveWatcher | None = None  # the nodes on the bus, while running
         self.started = False  # the planner has started the show
@@ -192,16 +261,21 @@ class SimNode:
 
     def publish_frame(self) -> None:
         """Capture and publish the next camera frame: the camera's stamp (the realistic
-        profile jitters it), nothing for a dropped frame (the realistic profile drops bursts)."""
+        profile jitters it), nothing for a dropped frame (the realistic profile drops bursts).
+        The frame is rendered straight into the bus payload (:class:`FramePayload`)."""
         self.frame += 1
-        frame = self.camera.capture(self.world.poses, self.world.time, self.frame)
+        t0 = time.perf_counter()
+        frame = self.camera.capture(
+            self.world.poses, self.world.time, self.frame, out=self.payload.image
+        )
+        t1 = time.perf_counter()
+        self._stage("render", t1 - t0)
         if frame is None:  # a dropped frame: the camera never delivered it
             return
-        msg = FrameMsg(frame.index, frame.stamp, frame.image)
-        self.node.publish(self.node.keys.frame, msg)
-        self.last_frame_msg = msg
+        self.node.publish(self.node.keys.frame, self.payload.stamp(frame.index, frame.stamp))
         self.last_published = self.frame
         self.last_published_at = time.perf_counter()
+        self._stage("publish", self.last_published_at - t1)
 
     def run(
         self,
@@ -253,6 +327,8 @@ class SimNode:
                 # frames) do not count for this one
                 self._radio_expected = max(self._radio_expected, self.bank.parser.frames)
             cmds = self.clock.step(self.last_published, None if planner_up else 0.0)
+            w1 = time.perf_counter()
+            self._stage("commands", w1 - wall0)
             if cmds is None:
                 self.missed_ticks.append(tick)
             if cmds is not None:
@@ -264,19 +340,27 @@ class SimNode:
                 if not arrived:
                     self.radio_missed += 1
                     self._radio_expected = self.bank.parser.frames  # resynchronise
-                self.loop_ms.append((time.perf_counter() - wall0) * 1e3)
+                w2 = time.perf_counter()
+                self._stage("radio", w2 - w1)
+                if self.timings is not None:  # the nodes' own figures (in-process nodes)
+                    for name, ms in self.timings().items():
+                        self._stage(f"{name} node", ms * 1e-3)
+                self.loop_ms.append((w2 - wall0) * 1e3)
                 if tick not in self.goals and not self._wait(
                     lambda k=tick: k in self.goals, self.radio_timeout
                 ):
                     self.goals_missed += 1
+                self._stage("goals", time.perf_counter() - w2)
             self.bank.tick(world.time)
             world.set_wheel_steps(*self.bank.wheel_steps(self.addresses.tolist()).T)
             self.goals = {k for k in self.goals if k > tick}
             if self.monitor is not None:
                 self._log(tick, t)
             for _ in range(self.frames_per_tick):
+                w3 = time.perf_counter()
                 world.advance(dt / self.frames_per_tick)
                 self.bank.tick(world.time)
+                self._stage("world", time.perf_counter() - w3)
                 self.publish_frame()
 
     def wait_ready(self, names: tuple[str, ...], timeout: float) -> None:
@@ -297,13 +381,30 @@ class SimNode:
         first = self.clock.tick
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if self.last_frame_msg is not None:
-                self.node.publish(self.node.keys.frame, self.last_frame_msg)
+            if self.payload.frame >= 0:  # the first frame, still in the buffer
+                self.node.publish(self.node.keys.frame, self.payload)
             clock = ClockMsg(first, self.clock.time, self.robot.control_period, self.last_published)
             self.node.publish(self.node.keys.clock, clock)
             if self._wait(lambda: self.clock.barrier.has(first), 0.5):
                 return
         raise TimeoutError(f"no commands for the first tick within {timeout} s")
+
+    def _stage(self, name: str, seconds: float) -> None:
+        times = self.stages.setdefault(name, [])
+        if len(times) < 1_000_000:  # bounded
+            times.append(seconds)
+
+    def stage_ms(self) -> dict[str, dict[str, float]]:
+        """Median and p90 wall ms and the count of every stage (``stages``)."""
+        return {
+            name: {
+                "median_ms": float(np.median(v) * 1e3),
+                "p90_ms": float(np.percentile(v, 90) * 1e3),
+                "count": len(v),
+            }
+            for name, v in self.stages.items()
+            if v
+        }
 
     def _wait(self, predicate, timeout: float) -> bool:
         """Handle bus messages until ``predicate()`` holds, polling it every millisecond (the
