@@ -444,10 +444,12 @@ class RealisticRenderer:
         signal = np.float32(255.0) * -np.expm1(-E.astype(np.float32))
         if p.shot_noise_grey2_per_grey > 0:
             z = self._shot_slice(signal.size)
-            signal += np.sqrt(np.float32(p.shot_noise_grey2_per_grey) * signal) * z
+            noise = np.sqrt(np.float32(p.shot_noise_grey2_per_grey) * signal) * z
+        else:
+            noise = np.zeros(0, np.float32)
         cols = min(nb, 64)
         mosaic = np.zeros((-(-nb // cols) * B, cols * B), np.uint8)
-        K.sensor_blocks(signal, blocks, rows, self.pre, self.W8, cols, mosaic)
+        K.sensor_blocks(signal, noise, blocks, rows, self.pre, self.W8, cols, mosaic)
         if p.jpeg_quality > 0:
             mosaic = _jpeg(mosaic, p.jpeg_quality)
         K.place_blocks(mosaic, blocks, self.W8, cols, out)

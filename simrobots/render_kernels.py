@@ -139,6 +139,7 @@ def _add_row(E, slot, W8, y, x_first, values, count, width, scale):  # noqa: ANN
 @numba.njit(cache=True, nogil=True)
 def sensor_blocks(
     signal: np.ndarray,
+    noise: np.ndarray,
     blocks: np.ndarray,
     rows: np.ndarray,
     pre: np.ndarray,
@@ -148,11 +149,12 @@ def sensor_blocks(
 ) -> None:
     """The sensor's grey levels of the touched blocks, tiled into ``mosaic`` (block i at tile
     row i // cols, column i % cols): the background before JPEG (bank frame ``rows[band]`` of
-    ``pre``) plus ``signal`` (nb * 64,) float32 (the response to the LEDs' exposure and its
-    shot noise), clipped and rounded to uint8."""
+    ``pre``) plus ``signal`` (nb * 64,) float32, the response to the LEDs' exposure, plus its
+    shot noise ``noise`` (nb * 64,) float32 (empty: none), clipped and rounded to uint8."""
     zero = np.float32(0.0)
     full = np.float32(255.0)
     half = np.float32(0.5)
+    shot = noise.shape[0] > 0
     for i in range(blocks.shape[0]):
         by = blocks[i] // W8
         bx = blocks[i] % W8
@@ -163,6 +165,8 @@ def sensor_blocks(
         for y in range(B):
             for x in range(B):
                 val = np.float32(src[by * B + y, bx * B + x]) + signal[q]
+                if shot:
+                    val += noise[q]
                 mosaic[ty + y, tx + x] = np.uint8(min(max(val, zero), full) + half)
                 q += 1
 
