@@ -274,9 +274,10 @@ class RealisticRenderer:
         self.H8 = -(-self.height // B)
         self.W8 = -(-self.width // B)
         self.Hp, self.Wp = self.H8 * B, self.W8 * B  # padded to whole blocks
-        vv, uu = np.mgrid[0 : self.Hp, 0 : self.Wp].astype(np.float32)
-        uu = np.minimum(uu, self.width - 1)  # padding replicates the edge (as JPEG does)
-        vv = np.minimum(vv, self.height - 1)
+        # pixel coordinates as a row (1, Wp) and a column (Hp, 1), broadcast to the frame
+        uu = np.minimum(np.arange(self.Wp, dtype=np.float32), self.width - 1)[None, :]
+        vv = np.minimum(np.arange(self.Hp, dtype=np.float32), self.height - 1)[:, None]
+        # (padding replicates the edge, as JPEG does)
         cx, cy = float(model.K[0, 2]), float(model.K[1, 2])
         corners = np.array([[0, 0], [self.width - 1, 0], [0, self.height - 1]], np.float64)
         corners = np.vstack([corners, [[self.width - 1, self.height - 1]]])
@@ -311,7 +312,7 @@ class RealisticRenderer:
         """(k, 2) pixel centres and the (Hp, Wp) grey levels of the static reflections: LED-like
         saturated dots, a glare patch, a streak, a faint spot (in that order, cycling)."""
         k = self.profile.hot_spots
-        img = np.zeros_like(uu)
+        img = np.zeros((vv.shape[0], uu.shape[1]), np.float32)
         if k == 0:
             return np.zeros((0, 2)), img
         m = 0.08
@@ -327,12 +328,18 @@ class RealisticRenderer:
         for i in range(k):
             su, sv, peak = kinds[i % len(kinds)]
             rot = rng.uniform(0, math.pi)
-            du, dv = uu - c[i, 0], vv - c[i, 1]
+            r = int(4 * max(su, sv)) + 2
+            # the box |du|, |dv| <= r (coordinates are sorted: a range of rows and columns)
+            cols = np.flatnonzero(np.abs(uu[0] - c[i, 0]) <= r)
+            rows = np.flatnonzero(np.abs(vv[:, 0] - c[i, 1]) <= r)
+            if cols.size == 0 or rows.size == 0:
+                continue
+            box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+            du = np.broadcast_to(uu[:, box[1]], (rows.size, cols.size)) - c[i, 0]
+            dv = np.broadcast_to(vv[box[0], :], (rows.size, cols.size)) - c[i, 1]
             a = du * math.cos(rot) + dv * math.sin(rot)
             b = -du * math.sin(rot) + dv * math.cos(rot)
-            r = int(4 * max(su, sv)) + 2
-            box = (np.abs(du) <= r) & (np.abs(dv) <= r)
-            e = peak * np.exp(-0.5 * ((a[box] / su) ** 2 + (b[box] / sv) ** 2))
+            e = peak * np.exp(-0.5 * ((a / su) ** 2 + (b / sv) ** 2))
             img[box] += (255.0 * -np.expm1(-e)).astype(np.float32)
         return c, img
 
