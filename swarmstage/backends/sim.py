@@ -71,10 +71,46 @@ def run_sim(
     process, "processes" (``swarmstage node``), or "elsewhere" (started by hand: the radio pty
     is printed). ``on_tick(ctx, tick, t)`` is called before each tick. The camera profile is
     ``options.camera``: the stack follows it (its tracker is told the profile's exposure)."""
-    from swarmstage.nodes.sim_node import SimNode
-
     if nodes not in WHERE:
         raise ValueError(f"nodes must be one of {WHERE}, got {nodes!r}")
+    with one_blas_thread():
+        return _run_sim(
+            stack,
+            options,
+            nodes=nodes,
+            record=record,
+            serve_port=serve_port,
+            log_dir=log_dir,
+            on_tick=on_tick,
+            lockstep_timeout=lockstep_timeout,
+            progress=progress,
+        )
+
+
+def one_blas_thread() -> Any:
+    """A context in which this process's BLAS (numpy's OpenBLAS) runs on the calling thread
+    only (``threadpoolctl``). The loop's nodes share the cores and call BLAS on small arrays,
+    where OpenBLAS's worker threads only spin: the tracker took 46 ms of CPU per 3695x2956
+    frame at 200 robots with them, 17.5 ms without (docs/benchmarks.md)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _run_sim(
+    stack: Stack,
+    options: SimOptions,
+    *,
+    nodes: str,
+    record: str | None,
+    serve_port: int | None,
+    log_dir: str | Path | None,
+    on_tick: Callable[[SimContext, int, float], None] | None,
+    lockstep_timeout: float,
+    progress: Progress | None,
+) -> RunResult:
+    from swarmstage.nodes.sim_node import SimNode
+
     if stack.sim_camera != options.camera:
         stack = dataclasses.replace(stack, sim_camera=options.camera)
     robot, show = stack.robot, stack.show

@@ -58,7 +58,9 @@ def build_stack(args: argparse.Namespace):
 
         return Stack.for_lab(load_lab(args.config), endpoint=args.endpoint)
     robot = load_robot_type(args.robot_type)
-    show = load_show(args.show, robots=args.robots, check_goals=False)
+    # with the goal check, as the run's own process loads it: lines too crowded for the
+    # robots become the same bands (planner.goals.fit_lines) in every process of the run
+    show = load_show(args.show, robots=args.robots)
     stack = Stack.for_sim(
         robot, show, args.robots, seed=args.seed, endpoint=args.endpoint, camera=args.camera
     )
@@ -89,15 +91,22 @@ def run(args: argparse.Namespace) -> int:
         result = run_sim(stack, options, nodes="elsewhere")
         print(json.dumps(result.summary(), default=float), flush=True)
         return 0 if result.completed and result.contacts == 0 else 1
+    import contextlib
+
+    from swarmstage.backends.sim import one_blas_thread
+
+    # a simulated run's node (lockstep) shares the cores with the others: BLAS on one thread
+    blas = one_blas_thread() if stack.backend == "sim" else contextlib.nullcontext()
     try:
-        run_node_process(
-            stack,
-            args.name,
-            stop,
-            radio_port=args.port,
-            record=args.record,
-            serve=args.serve,
-        )
+        with blas:
+            run_node_process(
+                stack,
+                args.name,
+                stop,
+                radio_port=args.port,
+                record=args.record,
+                serve=args.serve,
+            )
     except RuntimeError as e:
         print(f"swarmstage node {args.name}: error: {e}", file=sys.stderr)
         return 1
