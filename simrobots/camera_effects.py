@@ -303,6 +303,7 @@ class RealisticRenderer:
         self.bank_frames = max(frames, 1)
         self._z = self._shot_rng.standard_normal(1 << 20, dtype=np.float32)  # shot-noise bank
         self._build_bank(fresh=p.noise_bank_frames == 0)
+        self._prepared: list[tuple[np.ndarray, np.ndarray]] = []  # (frame buffer, bank rows)
 
     # ----------------------------------------------------------------------- static scene
 
@@ -405,10 +406,12 @@ class RealisticRenderer:
             raise ValueError(
                 f"out must be a C-contiguous ({self.height}, {self.width}) uint8 array"
             )
-        rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
-        if self.fresh:
-            self._fill_bank(0)
-        self._background(rows, out)
+        rows = self._take_prepared(out)
+        if rows is None:
+            rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
+            if self.fresh:
+                self._fill_bank(0)
+            self._background(rows, out)
         m = gain.shape[0]
         ok = np.all(np.isfinite(uv), axis=(0, 2)) & np.all(np.isfinite(bloom_uv), axis=1)
         centre = np.where(ok[:, None], bloom_uv, 0.0)
@@ -461,6 +464,29 @@ class RealisticRenderer:
             mosaic = _jpeg(mosaic, p.jpeg_quality)
         K.place_blocks(mosaic, blocks, self.W8, cols, out)
         return out
+
+    def prepare(self, out: np.ndarray) -> bool:
+        """Draw the background of a coming frame into ``out`` (as :meth:`render`'s ``out``)
+        ahead of time: the noise bands do not depend on the robots, so the simulator lays
+        them while it waits for the planner, off the loop's critical path. The next
+        :meth:`render` into ``out`` uses them (buffers are used in the order they were
+        prepared, so the frames are the ones rendering without preparing gives). False, and
+        nothing done, with fresh noise (no bank) or when ``out`` is prepared already."""
+        if self.fresh or any(buf is out for buf, _ in self._prepared):
+            return False
+        if out.shape != (self.height, self.width) or not out.flags.c_contiguous:
+            raise ValueError(f"out must be a C-contiguous ({self.height}, {self.width}) array")
+        rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
+        self._background(rows, out)
+        self._prepared.append((out, rows))
+        return True
+
+    def _take_prepared(self, out: np.ndarray) -> np.ndarray | None:
+        for k, (buf, rows) in enumerate(self._prepared):
+            if buf is out:
+                del self._prepared[k]
+                return rows
+        return None
 
     def _background(self, rows: np.ndarray, out: np.ndarray) -> None:
         """out (H, W) <- 8-row band ``b`` of bank frame ``rows[b]`` after JPEG: one pass over

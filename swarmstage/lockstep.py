@@ -21,6 +21,7 @@ wall clock), a run is reproducible for a seed as long as no tick is missed.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from swarmstage.messages import ClockMsg, CommandsMsg
@@ -153,10 +154,20 @@ class LockstepClock:
         """Sim time of the next tick, s."""
         return self.tick * self.control_period
 
-    def step(self, frame: int = 0, timeout: float | None = None) -> CommandsMsg | None:
+    def step(
+        self,
+        frame: int = 0,
+        timeout: float | None = None,
+        while_waiting: Callable[[], None] | None = None,
+    ) -> CommandsMsg | None:
+        """Publish the clock tick (the last frame ``frame``), then wait for its commands;
+        ``while_waiting()`` is called once in between (work that needs no commands: the
+        simulator lays its next frames' backgrounds while the planner computes)."""
         t = self.time
         self.pacer.wait_until(t)
         self.node.publish(self.node.keys.clock, ClockMsg(self.tick, t, self.control_period, frame))
+        if while_waiting is not None:
+            while_waiting()
         commands = self.barrier.wait(self.tick, timeout)
         self.tick += 1
         return commands

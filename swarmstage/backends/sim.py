@@ -196,8 +196,10 @@ def _run_sim(
         # "commands", "radio", "goals" per tick) and, in-process, the nodes' own per tick
         # ("tracker node": the tick's last frame, "planner node", "radio node")
         "stages": sim.stage_ms(),
-        "frames_shared_memory": sim.payload.shm_puts,
-        "frames_plain": sim.payload.plain_puts,
+        "loop_timing": sim.loop_timing(),
+        "camera": {"width": camera.width, "height": camera.height, "profile": options.camera},
+        "frames_shared_memory": sum(p.shm_puts for p in sim.payloads),
+        "frames_plain": sum(p.plain_puts for p in sim.payloads),
         "latency_ms": _latencies(sim, run),
         "safety": _safety(run),
         "firmware_frames": sim.bank.parser.frames,

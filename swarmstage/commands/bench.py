@@ -14,7 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--section",
         action="append",
-        help="only these sections (planner, avoidance, tracker, radio, bus, ideal)",
+        help="only these sections (planner, avoidance, tracker, radio, bus, ideal, fullloop)",
     )
     parser.add_argument("--quick", action="store_true", help="few repetitions (for tests)")
 

@@ -19,6 +19,7 @@ import logging
 import math
 import os
 import time
+from collections import deque
 
 import numpy as np
 
@@ -198,11 +199,21 @@ class SimNode:
         self.frame = -1
         self.last_published = -1
         self.last_published_at = 0.0  # perf_counter when the last frame went out
-        self.payload = FramePayload(camera.width, camera.height)
+        # one frame buffer per frame of a tick: while the planner computes, the next tick's
+        # frames get their backgrounds (SimCamera.prepare), used in the order prepared
+        self.payloads = [
+            FramePayload(camera.width, camera.height) for _ in range(self.frames_per_tick)
+        ]
+        self._prepared: deque[FramePayload] = deque()
+        self._free: deque[FramePayload] = deque(self.payloads)
+        self.payload = self.payloads[0]  # the last published frame
         # wall seconds per stage of the loop (docs/benchmarks.md): per frame "render",
-        # "publish", "world" (motion and firmware); per tick "commands" (clock out -> the
-        # planner's commands in), "radio" (-> their SSR1 bytes at the firmware), "goals"
+        # "publish", "world" (motion and firmware); per tick "prepare" (the next frames'
+        # backgrounds, while waiting), "commands" (clock out -> the planner's commands in,
+        # "prepare" included), "radio" (-> their SSR1 bytes at the firmware), "goals"
         self.stages: dict[str, list[float]] = {}
+        self._loop_start: tuple[float, float, float] | None = None  # (wall, sim, cpu) s
+        self._loop_end: tuple[float, float, float] | None = None
         self.frame_at: dict[int, float] = {}  # tick -> perf_counter of the frame it answers
         self.alive: AliveWatcher | None = None  # the nodes on the bus, while running
         self.started = False  # the planner has started the show
@@ -265,17 +276,29 @@ class SimNode:
         The frame is rendered straight into the bus payload (:class:`FramePayload`)."""
         self.frame += 1
         t0 = time.perf_counter()
+        queue = self._prepared if self._prepared else self._free
+        payload = queue[0]
         frame = self.camera.capture(
-            self.world.poses, self.world.time, self.frame, out=self.payload.image
+            self.world.poses, self.world.time, self.frame, out=payload.image
         )
         t1 = time.perf_counter()
         self._stage("render", t1 - t0)
-        if frame is None:  # a dropped frame: the camera never delivered it
+        if frame is None:  # a dropped frame: the camera never delivered it (nor drew it)
             return
-        self.node.publish(self.node.keys.frame, self.payload.stamp(frame.index, frame.stamp))
+        self._free.append(queue.popleft())
+        self.payload = payload
+        self.node.publish(self.node.keys.frame, payload.stamp(frame.index, frame.stamp))
         self.last_published = self.frame
         self.last_published_at = time.perf_counter()
         self._stage("publish", self.last_published_at - t1)
+
+    def prepare_frames(self) -> None:
+        """Lay the backgrounds of the coming frames into the free buffers (the lockstep wait:
+        they need no commands)."""
+        t0 = time.perf_counter()
+        while self._free and self.camera.prepare(self._free[0].image):
+            self._prepared.append(self._free.popleft())
+        self._stage("prepare", time.perf_counter() - t0)
 
     def run(
         self,
@@ -296,7 +319,30 @@ class SimNode:
             self.alive.close()
             self.alive = None
 
+    def loop_timing(self) -> dict[str, float] | None:
+        """The lockstep loop's own pace, start-up and warm-up excluded: simulated and wall
+        seconds from its first tick to its end, their ratio (the real-time factor) and the
+        CPU seconds this process used meanwhile (every thread)."""
+        if self._loop_start is None or self._loop_end is None:
+            return None
+        (w0, t0, c0), (w1, t1, c1) = self._loop_start, self._loop_end
+        wall, sim = w1 - w0, t1 - t0
+        return {
+            "sim_s": sim,
+            "wall_s": wall,
+            "realtime_factor": sim / wall if wall > 0 else float("nan"),
+            "process_cpu_s": c1 - c0,
+        }
+
     def _loop(self, max_time: float | None, on_tick) -> None:
+        world = self.world
+        self._loop_start = (time.perf_counter(), world.time, time.process_time())
+        try:
+            self._ticks(max_time, on_tick)
+        finally:
+            self._loop_end = (time.perf_counter(), world.time, time.process_time())
+
+    def _ticks(self, max_time: float | None, on_tick) -> None:
         world = self.world
         dt = self.robot.control_period
         active = np.ones(world.n, bool)
@@ -326,7 +372,9 @@ class SimNode:
                 # frames that reached the robots outside any tick (the radio's operator-stop
                 # frames) do not count for this one
                 self._radio_expected = max(self._radio_expected, self.bank.parser.frames)
-            cmds = self.clock.step(self.last_published, None if planner_up else 0.0)
+            cmds = self.clock.step(
+                self.last_published, None if planner_up else 0.0, self.prepare_frames
+            )
             w1 = time.perf_counter()
             self._stage("commands", w1 - wall0)
             if cmds is None:
