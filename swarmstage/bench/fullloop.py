@@ -23,7 +23,7 @@ and the camera with it (the same pixels per metre), so the frames are 3695 x 295
   one thread), 50 and 200 robots on a grid of small loops, on the 1280 x 1024 camera and on the
   run's 3695 x 2956 one: ``background_ms`` (laying the noise bands, ``SimCamera.prepare``),
   ``spots_ms`` (rendering the robots into the prepared frame), ``frame_ms`` (a frame from
-  scratch, both), medians.
+  scratch, both), medians of the wall time and (``*_cpu_ms``) of the thread's CPU time.
 
 Quick mode: 10 robots, ``paper``, 1 simulated second, the renderer at 10 robots.
 """
@@ -142,32 +142,35 @@ def render_ms(robots: int, scale: float, frames: int, seed: int = 0) -> dict[str
     t = np.arange(frames + 2) / 30.0
     poses = fleet_trajectories(robots, t, seed=seed, radius=0.02, v_max=0.05, extent=0.6 * scale)
     out = np.empty((model.height, model.width), np.uint8)
-    background, spots, whole = [], [], []
+    times: dict[str, list[tuple[float, float]]] = {"background": [], "spots": [], "frame": []}
+
+    def timed(name: str, fn: Any, *args: Any, **kw: Any) -> None:
+        c0, t0 = time.thread_time(), time.perf_counter()
+        fn(*args, **kw)
+        if k >= 2:  # the first frames compile and warm up
+            times[name].append((time.perf_counter() - t0, time.thread_time() - c0))
+
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
         for k in range(t.size):
-            t0 = time.perf_counter()
             if k % 2:  # every other frame from scratch, the others on a prepared background
-                cam.render(poses[k], t[k], out=out)
-                whole.append(time.perf_counter() - t0)
-                continue
-            cam.prepare(out)
-            t1 = time.perf_counter()
-            cam.render(poses[k], t[k], out=out)
-            if k >= 2:  # the first frames compile and warm up
-                background.append(t1 - t0)
-                spots.append(time.perf_counter() - t1)
+                timed("frame", cam.render, poses[k], t[k], out=out)
+            else:
+                timed("background", cam.prepare, out)
+                timed("spots", cam.render, poses[k], t[k], out=out)
     finally:
         cv2.setNumThreads(threads)
-    return {
+    row: dict[str, Any] = {
         "robots": robots,
         "camera": f"{model.width}x{model.height}",
-        "frames": len(spots) + len(whole) - 1,
-        "background_ms": round(1e3 * float(np.median(background)), 3),
-        "spots_ms": round(1e3 * float(np.median(spots)), 3),
-        "frame_ms": round(1e3 * float(np.median(whole[1:])), 3),
+        "frames": len(times["spots"]) + len(times["frame"]),
     }
+    for name, samples in times.items():
+        a = np.array(samples)
+        row[f"{name}_ms"] = round(1e3 * float(np.median(a[:, 0])), 3)
+        row[f"{name}_cpu_ms"] = round(1e3 * float(np.median(a[:, 1])), 3)
+    return row
 
 
 def run(quick: bool) -> dict[str, Any]:
