@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import errno
 import logging
+import math
 import os
 import select
 import threading
@@ -135,6 +136,9 @@ class FirmwareBank:
         self.clock = clock
         self.lock = threading.Lock()
         self.foreign_records = 0  # records for addresses not in this bank
+        # no watchdog can fire before this time (s): the stream host ticks the bank every few
+        # ms, and 200 robots' checks each time cost more than the rest of the firmware
+        self._quiet_until = -math.inf
 
     def feed(self, data: bytes, now: float | None = None) -> int:
         """Parse bytes, apply valid frames; returns the number of records acted on."""
@@ -148,13 +152,22 @@ class FirmwareBank:
                         self.foreign_records += 1
                     elif robot.apply(seq, rec, now):
                         acted += 1
+            if acted:
+                self._quiet_until = -math.inf  # a robot restarted: check at the next tick
             return acted
 
     def tick(self, now: float | None = None) -> None:
+        """Run every robot's watchdog at ``now`` (default the bank's clock)."""
         with self.lock:
             now = self.clock() if now is None else now
+            if now < self._quiet_until:
+                return
+            quiet = math.inf
             for robot in self.robots.values():
                 robot.check_watchdog(now)
+                if robot.stopped_at is None:  # running on a valid frame: its deadline
+                    quiet = min(quiet, robot.last_valid + robot.watchdog)
+            self._quiet_until = quiet
 
     def wheel_steps(self, addresses: Iterable[int]) -> np.ndarray:
         """(n, 2) int32 [left, right] steps/s in the given order (the simulator's input)."""
