@@ -377,15 +377,18 @@ class SimCamera:
             img = out
         return self._paint_scene(img, t)
 
-    def prepare(self, out: np.ndarray) -> bool:
+    def prepare(self, out: np.ndarray, *, kept: bool = False) -> bool:
         """Lay the background of a coming frame into the buffer ``out`` ahead of time (the
         realistic profile's noise bands; :meth:`RealisticRenderer.prepare`): a later
         :meth:`render` into ``out`` only draws the robots. Render into prepared buffers in the
-        order they were prepared. False when there is nothing to prepare (the ideal camera,
-        fresh noise, ``out`` prepared already)."""
+        order they were prepared. ``kept``: ``out`` holds the last frame rendered into it,
+        untouched since (then only what changes is redrawn; not after intruders, which this
+        camera paints over the frame). False when there is nothing to prepare (the ideal
+        camera, fresh noise, ``out`` prepared already)."""
         if self._realistic is None:
             return False
-        return self._realistic.prepare(out)
+        painted = self.intruders is not None and len(self.intruders) > 0
+        return self._realistic.prepare(out, kept=kept and not painted)
 
     def _rate(self, poses: np.ndarray, t: float, pose_rate: np.ndarray | None) -> np.ndarray:
         previous, self._previous = self._previous, (float(t), poses.copy())

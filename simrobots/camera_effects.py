@@ -304,6 +304,8 @@ class RealisticRenderer:
         self._z = self._shot_rng.standard_normal(1 << 20, dtype=np.float32)  # shot-noise bank
         self._build_bank(fresh=p.noise_bank_frames == 0)
         self._prepared: list[tuple[np.ndarray, np.ndarray]] = []  # (frame buffer, bank rows)
+        # id(buffer) -> (buffer, bank rows, spot blocks) of the last frame rendered into it
+        self._kept: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     # ----------------------------------------------------------------------- static scene
 
@@ -396,6 +398,7 @@ class RealisticRenderer:
         array the frame is written into), else a new array."""
         p = self.profile
         B = JPEG_BLOCK
+        given = out is not None
         if out is None:
             out = np.empty((self.height, self.width), np.uint8)
         elif (
@@ -418,6 +421,8 @@ class RealisticRenderer:
         ok &= (centre[:, 0] > -30) & (centre[:, 0] < self.width + 30)
         ok &= (centre[:, 1] > -30) & (centre[:, 1] < self.height + 30)
         if m == 0 or not ok.any():
+            if given:
+                self._remember(out, rows, np.zeros(0, np.int64))
             return out
         if radius_px is None:
             radius_px = np.full(m, p.led_spot_radius_px)
@@ -463,23 +468,60 @@ class RealisticRenderer:
         if p.jpeg_quality > 0:
             mosaic = _jpeg(mosaic, p.jpeg_quality)
         K.place_blocks(mosaic, blocks, self.W8, cols, out)
+        if given:
+            self._remember(out, rows, blocks)
         return out
 
-    def prepare(self, out: np.ndarray) -> bool:
+    def prepare(self, out: np.ndarray, *, kept: bool = False) -> bool:
         """Draw the background of a coming frame into ``out`` (as :meth:`render`'s ``out``)
         ahead of time: the noise bands do not depend on the robots, so the simulator lays
         them while it waits for the planner, off the loop's critical path. The next
         :meth:`render` into ``out`` uses them (buffers are used in the order they were
         prepared, so the frames are the ones rendering without preparing gives). False, and
-        nothing done, with fresh noise (no bank) or when ``out`` is prepared already."""
+        nothing done, with fresh noise (no bank) or when ``out`` is prepared already.
+
+        ``kept``: ``out`` still holds the frame this renderer last rendered into it, untouched
+        since (the simulator's own buffers): only the bands whose bank frame changes are
+        copied, and in the others only the blocks that frame's spots covered are restored
+        (with a bank of two frames, half the bands stay). The result is the same."""
         if self.fresh or any(buf is out for buf, _ in self._prepared):
             return False
         if out.shape != (self.height, self.width) or not out.flags.c_contiguous:
             raise ValueError(f"out must be a C-contiguous ({self.height}, {self.width}) array")
         rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
-        self._background(rows, out)
+        last = self._kept.pop(id(out), None)
+        if kept and last is not None and last[0] is out:
+            self._update_background(rows, out, last[1], last[2])
+        else:
+            self._background(rows, out)
         self._prepared.append((out, rows))
         return True
+
+    def _remember(self, out: np.ndarray, rows: np.ndarray, blocks: np.ndarray) -> None:
+        """What the caller's buffer ``out`` now holds: the bank rows of its bands and the
+        blocks the spots were drawn into (for :meth:`prepare` with ``kept``)."""
+        self._kept.pop(id(out), None)
+        self._kept[id(out)] = (out, rows, blocks)
+        while len(self._kept) > 8:  # a few buffers in use at a time (the simulator's)
+            del self._kept[next(iter(self._kept))]
+
+    def _update_background(
+        self, rows: np.ndarray, out: np.ndarray, old_rows: np.ndarray, old_blocks: np.ndarray
+    ) -> None:
+        """:meth:`_background` into a buffer that holds bands ``old_rows`` with spots on the
+        blocks ``old_blocks``: the changed bands copied, the spots' blocks in the others
+        restored."""
+        B = JPEG_BLOCK
+        bands = self.post.reshape(-1, B * self.width)
+        full = self.height // B
+        view = out[: full * B].reshape(full, B * self.width)
+        changed = rows != old_rows
+        for b in np.flatnonzero(changed[:full]).tolist():
+            view[b] = bands[rows[b] * self.H8 + b]
+        if full < self.H8 and changed[full]:
+            out[full * B :] = self.post[rows[full], full * B : self.height]
+        stale = old_blocks[~changed[old_blocks // self.W8]]
+        K.restore_blocks(self.post, rows, stale, self.W8, out)
 
     def _take_prepared(self, out: np.ndarray) -> np.ndarray | None:
         for k, (buf, rows) in enumerate(self._prepared):

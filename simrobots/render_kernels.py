@@ -191,3 +191,17 @@ def place_blocks(mosaic: np.ndarray, blocks: np.ndarray, W8: int, cols: int, out
             for y in range(ny):
                 for x in range(nx):
                     out[y0 + y, x0 + x] = mosaic[ty + y, tx + x]
+
+
+@numba.njit(cache=True, nogil=True)
+def restore_blocks(post: np.ndarray, rows: np.ndarray, blocks: np.ndarray, W8: int, out):  # noqa: ANN001
+    """out (H, W) uint8 <- the background of the listed blocks: block b from bank frame
+    ``rows[b // W8]`` of ``post`` (k, Hp, W), cropped to the frame."""
+    H, W = out.shape
+    for i in range(blocks.shape[0]):
+        y0 = (blocks[i] // W8) * B
+        x0 = (blocks[i] % W8) * B
+        src = post[rows[blocks[i] // W8]]
+        for y in range(y0, min(y0 + B, H)):
+            for x in range(x0, min(x0 + B, W)):
+                out[y, x] = src[y, x]

@@ -296,7 +296,7 @@ class SimNode:
         """Lay the backgrounds of the coming frames into the free buffers (the lockstep wait:
         they need no commands)."""
         t0 = time.perf_counter()
-        while self._free and self.camera.prepare(self._free[0].image):
+        while self._free and self.camera.prepare(self._free[0].image, kept=True):
             self._prepared.append(self._free.popleft())
         self._stage("prepare", time.perf_counter() - t0)
 

@@ -449,3 +449,50 @@ def test_realistic_recording_of_jpeg_frames_round_trip(model, tmp_path):
         assert np.abs(a.image.astype(int) - b.image).mean() < 1.0  # JPEG q95 of JPEG frames
     with pytest.raises(ValueError, match="jpeg_quality"):
         write_recording(tmp_path / "v.mkv", frames, video=True, jpeg_quality=80)
+
+
+def test_prepared_and_reused_buffers_give_the_frames_rendered_from_scratch(model):
+    """The simulator's path (docs/architecture.md section 14): backgrounds laid ahead into three
+    reused buffers (SimCamera.prepare, kept: only the changed bands and the last spots redrawn),
+    the robots rendered into them in the order prepared, a dropped frame keeping its buffer --
+    frame for frame the pixels of a camera that renders every frame into a new array."""
+    from collections import deque
+
+    from simrobots.camera_effects import realistic
+
+    codes = codes_as_arrays(generate_codebook(12))
+    wall = [np.array([[-0.2, -0.7], [0.3, -0.7], [0.3, -0.6], [-0.2, -0.6]])]
+    cams = []
+    for _ in range(2):
+        cam = SimCamera(model, codes, BIT, seed=3, profile=realistic(), noise_bank=2,
+                        drop_frames=[4])  # fmt: skip
+        cam.set_scene(wall)
+        cams.append(cam)
+    scratch, reused = cams
+    start = grid_poses(4, seed=1)[:12]
+    free = deque(np.empty((model.height, model.width), np.uint8) for _ in range(3))
+    ready: deque[np.ndarray] = deque()
+    rr = reused._realistic
+    updates = []  # the partial redraws (kept buffers), bands they kept
+    update = rr._update_background
+
+    def counted(rows, out, old_rows, old_blocks):
+        updates.append(int(np.sum(rows == old_rows)))
+        update(rows, out, old_rows, old_blocks)
+
+    rr._update_background = counted
+    for k in range(12):
+        if k % 3 == 0:  # the lockstep wait: lay the next frames' backgrounds
+            while free and reused.prepare(free[0], kept=True):
+                ready.append(free.popleft())
+        poses = start + [0.02 * k, -0.01 * k, 0.15 * k]  # moving and turning
+        want = scratch.render(poses, k / 30, index=k)
+        buf = (ready or free)[0]
+        got = reused.render(poses, k / 30, index=k, out=buf)
+        if want is None:
+            assert got is None and k == 4
+            continue
+        assert got is buf and np.array_equal(got, want), k
+        free.append((ready if ready and ready[0] is buf else free).popleft())
+    # after the first tick every buffer was redrawn in part, about half its bands kept
+    assert len(updates) >= 8 and 0.3 < np.mean(updates) / rr.H8 < 0.7
