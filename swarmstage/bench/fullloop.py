@@ -157,7 +157,7 @@ def render_ms(robots: int, scale: float, frames: int, seed: int = 0) -> dict[str
             if k % 2:  # every other frame from scratch, the others on a prepared background
                 timed("frame", cam.render, poses[k], t[k], out=out)
             else:
-                timed("background", cam.prepare, out)
+                timed("background", cam.prepare, out, kept=True)
                 timed("spots", cam.render, poses[k], t[k], out=out)
     finally:
         cv2.setNumThreads(threads)

@@ -207,3 +207,22 @@ def test_realtime_lockstep_run_takes_sim_time(sessions):
         wall = time.perf_counter() - t0
     assert clock.stats.missed == 0
     assert 0.5 * 0.95 <= wall < 30.0  # 6 ticks: paced to t = 0.5 s before the last one
+
+
+def test_work_while_waiting_runs_once_per_tick_after_the_clock(sessions):
+    """LockstepClock.step(while_waiting=...): the simulator's work that needs no commands (the
+    next frames' backgrounds) runs after the tick's clock is out, while the responder computes;
+    the tick is answered as before."""
+    a, b = sessions
+    calls = []
+    with Node("sim", a, K) as sim, Responder(b) as responder:
+        clock = LockstepClock(sim, control_period=DT, timeout=2.0)
+        assert clock.wait_for_responder(5.0)
+        ids = np.arange(1, N + 1)
+        for k in range(20):
+            pose = np.zeros((N, 3))
+            sim.publish(K.poses, PosesMsg(k, k * DT, ids, pose, np.zeros(N), [1] * N, [1] * N))
+            cmd = clock.step(frame=k, while_waiting=lambda k=k: calls.append((k, clock.tick)))
+            assert cmd is not None and cmd.tick == k
+    assert calls == [(k, k) for k in range(20)]  # once per tick, before its tick advanced
+    assert clock.stats.answered == 20 and responder.answered == 20
