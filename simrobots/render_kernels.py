@@ -199,9 +199,17 @@ def restore_blocks(post: np.ndarray, rows: np.ndarray, blocks: np.ndarray, W8: i
     ``rows[b // W8]`` of ``post`` (k, Hp, W), cropped to the frame."""
     H, W = out.shape
     for i in range(blocks.shape[0]):
-        y0 = (blocks[i] // W8) * B
+        by = blocks[i] // W8
+        y0 = by * B
         x0 = (blocks[i] % W8) * B
-        src = post[rows[blocks[i] // W8]]
-        for y in range(y0, min(y0 + B, H)):
-            for x in range(x0, min(x0 + B, W)):
-                out[y, x] = src[y, x]
+        r = rows[by]
+        ny = min(B, H - y0)
+        nx = min(B, W - x0)
+        if ny == B and nx == B:
+            for y in range(y0, y0 + B):
+                for x in range(x0, x0 + B):
+                    out[y, x] = post[r, y, x]
+        else:
+            for y in range(y0, y0 + ny):
+                for x in range(x0, x0 + nx):
+                    out[y, x] = post[r, y, x]
