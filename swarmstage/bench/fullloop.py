@@ -25,6 +25,9 @@ and the camera with it (the same pixels per metre), so the frames are 3695 x 295
   ``spots_ms`` (rendering the robots into the prepared frame), ``frame_ms`` (a frame from
   scratch, both), medians of the wall time and (``*_cpu_ms``) of the thread's CPU time.
 
+``run_processes``: the same run with ``--processes`` (the simulator, tracker, planner and radio
+each a process of its own: no shared GIL; the simulator's stages only).
+
 Quick mode: 10 robots, ``paper``, 1 simulated second, the renderer at 10 robots.
 """
 
@@ -179,4 +182,8 @@ def run(quick: bool) -> dict[str, Any]:
         return {"run": loop_run(10, "paper", 1.0), "render_ms": [render_ms(10, 1.0, 4)]}
     row = loop_run(ROBOTS, SHOW, DURATION)
     scales = (1.0, row["scale"])  # the 1280 x 1024 camera and the run's
-    return {"run": row, "render_ms": [render_ms(n, s, 40) for s in scales for n in (50, ROBOTS)]}
+    return {
+        "run": row,
+        "run_processes": loop_run(ROBOTS, SHOW, DURATION, processes=True),
+        "render_ms": [render_ms(n, s, 40) for s in scales for n in (50, ROBOTS)],
+    }
