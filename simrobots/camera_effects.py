@@ -33,7 +33,10 @@ its noise and its JPEG artefacts come from a bank of pre-rendered frames (each 8
 frame from a random bank frame), and only the 8x8 JPEG blocks an LED touches are rendered and
 compressed per frame. Baseline JPEG codes every 8x8 block of a grey image on its own (the DC
 difference coding is lossless), so compressing those blocks as a mosaic gives them exactly the
-artefacts they would have in the whole frame.
+artefacts they would have in the whole frame. The spots' exposure and the blocks' pixels are
+numba kernels (:mod:`simrobots.render_kernels`); a caller that reuses frame buffers (the
+simulator) passes ``out`` and lays the background ahead with :meth:`RealisticRenderer.prepare`
+(docs/benchmarks.md, "Full loop at 200 robots").
 """
 
 from __future__ import annotations
