@@ -33,7 +33,10 @@ its noise and its JPEG artefacts come from a bank of pre-rendered frames (each 8
 frame from a random bank frame), and only the 8x8 JPEG blocks an LED touches are rendered and
 compressed per frame. Baseline JPEG codes every 8x8 block of a grey image on its own (the DC
 difference coding is lossless), so compressing those blocks as a mosaic gives them exactly the
-artefacts they would have in the whole frame.
+artefacts they would have in the whole frame. The spots' exposure and the blocks' pixels are
+numba kernels (:mod:`simrobots.render_kernels`); a caller that reuses frame buffers (the
+simulator) passes ``out`` and lays the background ahead with :meth:`RealisticRenderer.prepare`
+(docs/benchmarks.md, "Full loop at 200 robots").
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from simrobots import render_kernels as K
 from tracker.camera_model import CameraLike, CameraModel
 
 
@@ -273,9 +277,10 @@ class RealisticRenderer:
         self.H8 = -(-self.height // B)
         self.W8 = -(-self.width // B)
         self.Hp, self.Wp = self.H8 * B, self.W8 * B  # padded to whole blocks
-        vv, uu = np.mgrid[0 : self.Hp, 0 : self.Wp].astype(np.float32)
-        uu = np.minimum(uu, self.width - 1)  # padding replicates the edge (as JPEG does)
-        vv = np.minimum(vv, self.height - 1)
+        # pixel coordinates as a row (1, Wp) and a column (Hp, 1), broadcast to the frame
+        uu = np.minimum(np.arange(self.Wp, dtype=np.float32), self.width - 1)[None, :]
+        vv = np.minimum(np.arange(self.Hp, dtype=np.float32), self.height - 1)[:, None]
+        # (padding replicates the edge, as JPEG does)
         cx, cy = float(model.K[0, 2]), float(model.K[1, 2])
         corners = np.array([[0, 0], [self.width - 1, 0], [0, self.height - 1]], np.float64)
         corners = np.vstack([corners, [[self.width - 1, self.height - 1]]])
@@ -301,6 +306,9 @@ class RealisticRenderer:
         self.bank_frames = max(frames, 1)
         self._z = self._shot_rng.standard_normal(1 << 20, dtype=np.float32)  # shot-noise bank
         self._build_bank(fresh=p.noise_bank_frames == 0)
+        self._prepared: list[tuple[np.ndarray, np.ndarray]] = []  # (frame buffer, bank rows)
+        # id(buffer) -> (buffer, bank rows, spot blocks) of the last frame rendered into it
+        self._kept: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     # ----------------------------------------------------------------------- static scene
 
@@ -310,7 +318,7 @@ class RealisticRenderer:
         """(k, 2) pixel centres and the (Hp, Wp) grey levels of the static reflections: LED-like
         saturated dots, a glare patch, a streak, a faint spot (in that order, cycling)."""
         k = self.profile.hot_spots
-        img = np.zeros_like(uu)
+        img = np.zeros((vv.shape[0], uu.shape[1]), np.float32)
         if k == 0:
             return np.zeros((0, 2)), img
         m = 0.08
@@ -326,12 +334,18 @@ class RealisticRenderer:
         for i in range(k):
             su, sv, peak = kinds[i % len(kinds)]
             rot = rng.uniform(0, math.pi)
-            du, dv = uu - c[i, 0], vv - c[i, 1]
+            r = int(4 * max(su, sv)) + 2
+            # the box |du|, |dv| <= r (coordinates are sorted: a range of rows and columns)
+            cols = np.flatnonzero(np.abs(uu[0] - c[i, 0]) <= r)
+            rows = np.flatnonzero(np.abs(vv[:, 0] - c[i, 1]) <= r)
+            if cols.size == 0 or rows.size == 0:
+                continue
+            box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+            du = np.broadcast_to(uu[:, box[1]], (rows.size, cols.size)) - c[i, 0]
+            dv = np.broadcast_to(vv[box[0], :], (rows.size, cols.size)) - c[i, 1]
             a = du * math.cos(rot) + dv * math.sin(rot)
             b = -du * math.sin(rot) + dv * math.cos(rot)
-            r = int(4 * max(su, sv)) + 2
-            box = (np.abs(du) <= r) & (np.abs(dv) <= r)
-            e = peak * np.exp(-0.5 * ((a[box] / su) ** 2 + (b[box] / sv) ** 2))
+            e = peak * np.exp(-0.5 * ((a / su) ** 2 + (b / sv) ** 2))
             img[box] += (255.0 * -np.expm1(-e)).astype(np.float32)
         return c, img
 
@@ -346,14 +360,18 @@ class RealisticRenderer:
         return img.astype(np.uint8)
 
     def _build_bank(self, fresh: bool) -> None:
-        """The bank: noisy background frames before (``pre``) and after (``post``) JPEG."""
+        """The bank: noisy background frames before (``pre``, padded to whole blocks) and after
+        (``post``, cropped to the image width: a frame's 8-row bands are contiguous) JPEG."""
         n = 1 if fresh else self.bank_frames
         self.fresh = fresh
         self.pre = np.empty((n, self.Hp, self.Wp), np.uint8)
-        self.post = np.empty_like(self.pre)
+        self.post = np.empty((n, self.Hp, self.width), np.uint8)
         for b in range(n):
-            self.pre[b] = self._noisy(self._bank_rng)
-            self.post[b] = self._compress(self.pre[b])
+            self._fill_bank(b)
+
+    def _fill_bank(self, b: int) -> None:
+        self.pre[b] = self._noisy(self._bank_rng)
+        self.post[b] = self._compress(self.pre[b])[:, : self.width]
 
     def _compress(self, image: np.ndarray) -> np.ndarray:
         q = self.profile.jpeg_quality
@@ -370,6 +388,8 @@ class RealisticRenderer:
         bloom_uv: np.ndarray,
         bloom: np.ndarray,
         radius_px: np.ndarray | None = None,
+        *,
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
         """One frame. Spots: ``uv`` (S, m, 2) sub-exposure centres (pixels) of m spots,
         ``weight`` (S, m) the fraction of the exposure each sub-exposure is lit (sums to the lit
@@ -377,114 +397,162 @@ class RealisticRenderer:
         the core's size (a dimmer LED makes a smaller saturated disc), ``radius_px`` (m,) the
         core's half-intensity radius at ``nominal`` (default the profile's
         ``led_spot_radius_px``); ``bloom_uv`` (m, 2), ``bloom`` (m,) the bloom's centre and
-        peak exposure. Returns (H, W) uint8."""
+        peak exposure. Returns (H, W) uint8: ``out`` when given (a C-contiguous (H, W) uint8
+        array the frame is written into), else a new array."""
         p = self.profile
         B = JPEG_BLOCK
-        rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
-        if self.fresh:
-            self.pre[0] = self._noisy(self._bank_rng)
-            self.post[0] = self._compress(self.pre[0])
-        frame = self.post.reshape(-1, self.H8, B, self.Wp)[rows, np.arange(self.H8)]
-        frame = frame.reshape(self.Hp, self.Wp)
+        given = out is not None
+        if out is None:
+            out = np.empty((self.height, self.width), np.uint8)
+        elif (
+            out.shape != (self.height, self.width)
+            or out.dtype != np.uint8
+            or not out.flags.c_contiguous
+        ):
+            raise ValueError(
+                f"out must be a C-contiguous ({self.height}, {self.width}) uint8 array"
+            )
+        rows = self._take_prepared(out)
+        if rows is None:
+            rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
+            if self.fresh:
+                self._fill_bank(0)
+            self._background(rows, out)
         m = gain.shape[0]
         ok = np.all(np.isfinite(uv), axis=(0, 2)) & np.all(np.isfinite(bloom_uv), axis=1)
         centre = np.where(ok[:, None], bloom_uv, 0.0)
         ok &= (centre[:, 0] > -30) & (centre[:, 0] < self.width + 30)
         ok &= (centre[:, 1] > -30) & (centre[:, 1] < self.height + 30)
         if m == 0 or not ok.any():
-            return np.ascontiguousarray(frame[: self.height, : self.width])
+            if given:
+                self._remember(out, rows, np.zeros(0, np.int64))
+            return out
         if radius_px is None:
             radius_px = np.full(m, p.led_spot_radius_px)
         uv, weight, gain, nominal = uv[:, ok], weight[:, ok], gain[ok], nominal[ok]
         bloom_uv, bloom, radius_px = bloom_uv[ok], bloom[ok], np.asarray(radius_px)[ok]
-        m = gain.shape[0]
         sigma = radius_px / np.sqrt(
             2.0 * np.log(np.maximum(nominal, 1.01 * math.log(2.0)) / math.log(2.0))
         )
-        sb = p.bloom_sigma_px
         floor = 4e-3  # exposure below which a spot's tail is cut (~1 grey level)
         reach_core = float(np.max(sigma * np.sqrt(2 * np.log(np.maximum(gain, 1.0) / floor))))
         spread = float(np.max(np.abs(uv - bloom_uv[None])))
         Rc = int(math.ceil(reach_core + spread))
         top = float(bloom.max()) if p.bloom_fraction > 0 else 0.0
+        sb = p.bloom_sigma_px
         Rb = int(math.ceil(sb * math.sqrt(2 * math.log(top / floor)))) if top > floor else 0
-        R = max(Rc, Rb)
-        base = np.rint(bloom_uv).astype(np.int64)  # (m, 2)
-        # the core: separable Gaussians, (m, S, P) profiles along u and v summed over the
-        # sub-exposures; (m, P(v), P(u)) patches
-        off = np.arange(-Rc, Rc + 1)
-        uvt = uv.transpose(1, 0, 2)
-        du = (base[:, None, 0, None] + off - uvt[:, :, 0, None]).astype(np.float32)
-        dv = (base[:, None, 1, None] + off - uvt[:, :, 1, None]).astype(np.float32)
-        s2 = (-0.5 / sigma**2).astype(np.float32)[:, None, None]
-        gu = np.exp(du * du * s2) * (weight.T * gain[:, None]).astype(np.float32)[:, :, None]
-        gv = np.exp(dv * dv * s2)
-        core = gv[:, 0, :, None] * gu[:, 0, None, :]
-        for k in range(1, gu.shape[1]):
-            core += gv[:, k, :, None] * gu[:, k, None, :]
-        patches = [(off, core)]
-        if Rb > 0:
-            offb = np.arange(-Rb, Rb + 1)
-            bu = (base[:, 0, None] + offb - bloom_uv[:, 0, None]).astype(np.float32)
-            bv = (base[:, 1, None] + offb - bloom_uv[:, 1, None]).astype(np.float32)
-            k = np.float32(-0.5 / (sb * sb))
-            hu = np.exp(bu * bu * k) * bloom.astype(np.float32)[:, None]
-            hv = np.exp(bv * bv * k)
-            patches.append((offb, hv[:, :, None] * hu[:, None, :]))
-        # the 8x8 blocks the spots touch
+        base = np.rint(bloom_uv).astype(np.int64)  # (m, 2): every patch is centred here
+        # the 8x8 blocks the spots touch, and each one's place in the exposure buffer
         mask = np.zeros(self.H8 * self.W8, bool)
-        b0u, b1u = np.clip(base[:, 0] - R, 0, self.width - 1) // B, np.clip(
-            base[:, 0] + R, 0, self.width - 1) // B  # fmt: skip
-        b0v, b1v = np.clip(base[:, 1] - R, 0, self.height - 1) // B, np.clip(
-            base[:, 1] + R, 0, self.height - 1) // B  # fmt: skip
-        span = int(max((b1u - b0u).max(), (b1v - b0v).max())) + 1
-        k_ = np.arange(span)
-        bu_, bv_ = b0u[:, None] + k_, b0v[:, None] + k_
-        good = (bv_ <= b1v[:, None])[:, :, None] & (bu_ <= b1u[:, None])[:, None, :]
-        mask[(bv_[:, :, None] * self.W8 + bu_[:, None, :])[good]] = True
+        K.mark_blocks(base, max(Rc, Rb), self.width, self.height, self.W8, mask)
         blocks = np.flatnonzero(mask)
         nb = blocks.size
-        # every patch pixel's place in the touched blocks (pixels off the image go to a spare
-        # block past the end); exposures of overlapping spots add
-        slot = np.zeros(self.H8 * self.W8, np.int32)
-        slot[blocks] = np.arange(nb, dtype=np.int32) * (B * B)
-        where, values = [], []
-        for o, patch in patches:
-            pu, pv = (
-                (base[:, 0, None] + o).astype(np.int32),
-                (base[:, 1, None] + o).astype(np.int32),
-            )
-            pv_c, pu_c = np.clip(pv, 0, self.height - 1), np.clip(pu, 0, self.width - 1)
-            row = np.where((pv == pv_c), pv_c // B * self.W8, -(1 << 28))
-            col = np.where((pu == pu_c), pu_c // B, -(1 << 28))
-            block = row[:, :, None] + col[:, None, :]
-            spare = block < 0
-            idx = slot[np.where(spare, 0, block)]
-            idx += (pv_c % B * B)[:, :, None] + (pu_c % B)[:, None, :]
-            idx[spare] = nb * B * B
-            where.append(idx.ravel())
-            values.append(patch.ravel())
-        E = np.bincount(np.concatenate(where), np.concatenate(values), minlength=(nb + 1) * B * B)[
-            : nb * B * B
-        ].astype(np.float32)
-        by, bx = blocks // self.W8, blocks % self.W8
-        signal = np.float32(255.0) * -np.expm1(-E.reshape(nb, B, B))
-        pre = self.pre.reshape(-1, self.H8, B, self.W8, B)[rows[by], by, :, bx, :]
-        val = pre.astype(np.float32) + signal
+        slot = np.full(self.H8 * self.W8, -1, np.int64)
+        slot[blocks] = np.arange(nb, dtype=np.int64) * (B * B)
+        # exposures of the core over the sub-exposures and of the bloom; overlapping spots add
+        E = np.zeros(nb * B * B)
+        peak = np.ascontiguousarray(weight * gain[None, :], np.float64)
+        K.expose_spots(E, slot, self.W8, self.width, self.height, base,
+                       np.ascontiguousarray(uv, np.float64), peak, sigma.astype(np.float64),
+                       Rc, np.ascontiguousarray(bloom_uv, np.float64),
+                       bloom.astype(np.float64) if Rb > 0 else np.zeros(bloom.shape[0]),
+                       float(sb), Rb)  # fmt: skip
+        # the sensor's response and shot noise, the background under it, JPEG of those blocks
+        # (a mosaic), into the frame
+        signal = np.float32(255.0) * -np.expm1(-E.astype(np.float32))
         if p.shot_noise_grey2_per_grey > 0:
-            z = self._shot_slice(signal.size).reshape(signal.shape)
-            val += np.sqrt(np.float32(p.shot_noise_grey2_per_grey) * signal) * z
-        np.clip(val, 0.0, 255.0, out=val)
-        val += np.float32(0.5)
-        blk = self._compress_blocks(val.astype(np.uint8))
-        frame.reshape(self.H8, B, self.W8, B)[by, :, bx, :] = blk
-        return np.ascontiguousarray(frame[: self.height, : self.width])
+            z = self._shot_slice(signal.size)
+            noise = np.sqrt(np.float32(p.shot_noise_grey2_per_grey) * signal) * z
+        else:
+            noise = np.zeros(0, np.float32)
+        cols = min(nb, 64)
+        mosaic = np.zeros((-(-nb // cols) * B, cols * B), np.uint8)
+        K.sensor_blocks(signal, noise, blocks, rows, self.pre, self.W8, cols, mosaic)
+        if p.jpeg_quality > 0:
+            mosaic = _jpeg(mosaic, p.jpeg_quality)
+        K.place_blocks(mosaic, blocks, self.W8, cols, out)
+        if given:
+            self._remember(out, rows, blocks)
+        return out
+
+    def prepare(self, out: np.ndarray, *, kept: bool = False) -> bool:
+        """Draw the background of a coming frame into ``out`` (as :meth:`render`'s ``out``)
+        ahead of time: the noise bands do not depend on the robots, so the simulator lays
+        them while it waits for the planner, off the loop's critical path. The next
+        :meth:`render` into ``out`` uses them (buffers are used in the order they were
+        prepared, so the frames are the ones rendering without preparing gives). False, and
+        nothing done, with fresh noise (no bank) or when ``out`` is prepared already.
+
+        ``kept``: ``out`` still holds the frame this renderer last rendered into it, untouched
+        since (the simulator's own buffers): only the bands whose bank frame changes are
+        copied, and in the others only the blocks that frame's spots covered are restored
+        (with a bank of two frames, half the bands stay). The result is the same."""
+        if self.fresh or any(buf is out for buf, _ in self._prepared):
+            return False
+        if out.shape != (self.height, self.width) or not out.flags.c_contiguous:
+            raise ValueError(f"out must be a C-contiguous ({self.height}, {self.width}) array")
+        rows = self._bank_rng.integers(0, self.pre.shape[0], self.H8)
+        last = self._kept.pop(id(out), None)
+        if kept and last is not None and last[0] is out:
+            self._update_background(rows, out, last[1], last[2])
+        else:
+            self._background(rows, out)
+        self._prepared.append((out, rows))
+        return True
+
+    def _remember(self, out: np.ndarray, rows: np.ndarray, blocks: np.ndarray) -> None:
+        """What the caller's buffer ``out`` now holds: the bank rows of its bands and the
+        blocks the spots were drawn into (for :meth:`prepare` with ``kept``)."""
+        self._kept.pop(id(out), None)
+        self._kept[id(out)] = (out, rows, blocks)
+        while len(self._kept) > 8:  # a few buffers in use at a time (the simulator's)
+            del self._kept[next(iter(self._kept))]
+
+    def _update_background(
+        self, rows: np.ndarray, out: np.ndarray, old_rows: np.ndarray, old_blocks: np.ndarray
+    ) -> None:
+        """:meth:`_background` into a buffer that holds bands ``old_rows`` with spots on the
+        blocks ``old_blocks``: the changed bands copied, the spots' blocks in the others
+        restored."""
+        B = JPEG_BLOCK
+        bands = self.post.reshape(-1, B * self.width)
+        full = self.height // B
+        view = out[: full * B].reshape(full, B * self.width)
+        changed = rows != old_rows
+        for b in np.flatnonzero(changed[:full]).tolist():
+            view[b] = bands[rows[b] * self.H8 + b]
+        if full < self.H8 and changed[full]:
+            out[full * B :] = self.post[rows[full], full * B : self.height]
+        stale = old_blocks[~changed[old_blocks // self.W8]]
+        K.restore_blocks(self.post, rows, stale, self.W8, out)
+
+    def _take_prepared(self, out: np.ndarray) -> np.ndarray | None:
+        for k, (buf, rows) in enumerate(self._prepared):
+            if buf is out:
+                del self._prepared[k]
+                return rows
+        return None
+
+    def _background(self, rows: np.ndarray, out: np.ndarray) -> None:
+        """out (H, W) <- 8-row band ``b`` of bank frame ``rows[b]`` after JPEG: one pass over
+        the frame (contiguous bands, ``np.take``)."""
+        B = JPEG_BLOCK
+        full = self.height // B
+        bands = self.post.reshape(-1, B * self.width)
+        pick = rows * self.H8 + np.arange(self.H8)
+        np.take(bands, pick[:full], axis=0, out=out[: full * B].reshape(full, B * self.width))
+        if full < self.H8:
+            out[full * B :] = self.post[rows[full], full * B : self.height]
 
     def _shot_slice(self, size: int) -> np.ndarray:
+        """``size`` standard normals read circularly from a random start in the shot-noise
+        bank (a view when they do not wrap)."""
         z = self._z
         start = int(self._shot_rng.integers(0, z.size))
         if start + size <= z.size:
             return z[start : start + size]
+        if size <= z.size:
+            return np.concatenate([z[start:], z[: size - (z.size - start)]])
         return np.resize(np.roll(z, -start), size)
 
     def _compress_blocks(self, blocks: np.ndarray) -> np.ndarray:

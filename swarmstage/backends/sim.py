@@ -71,10 +71,46 @@ def run_sim(
     process, "processes" (``swarmstage node``), or "elsewhere" (started by hand: the radio pty
     is printed). ``on_tick(ctx, tick, t)`` is called before each tick. The camera profile is
     ``options.camera``: the stack follows it (its tracker is told the profile's exposure)."""
-    from swarmstage.nodes.sim_node import SimNode
-
     if nodes not in WHERE:
         raise ValueError(f"nodes must be one of {WHERE}, got {nodes!r}")
+    with one_blas_thread():
+        return _run_sim(
+            stack,
+            options,
+            nodes=nodes,
+            record=record,
+            serve_port=serve_port,
+            log_dir=log_dir,
+            on_tick=on_tick,
+            lockstep_timeout=lockstep_timeout,
+            progress=progress,
+        )
+
+
+def one_blas_thread() -> Any:
+    """A context in which this process's BLAS (numpy's OpenBLAS) runs on the calling thread
+    only (``threadpoolctl``). The loop's nodes share the cores and call BLAS on small arrays,
+    where OpenBLAS's worker threads only spin: the tracker took 46 ms of CPU per 3695x2956
+    frame at 200 robots with them, 17.5 ms without (docs/benchmarks.md)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _run_sim(
+    stack: Stack,
+    options: SimOptions,
+    *,
+    nodes: str,
+    record: str | None,
+    serve_port: int | None,
+    log_dir: str | Path | None,
+    on_tick: Callable[[SimContext, int, float], None] | None,
+    lockstep_timeout: float,
+    progress: Progress | None,
+) -> RunResult:
+    from swarmstage.nodes.sim_node import SimNode
+
     if stack.sim_camera != options.camera:
         stack = dataclasses.replace(stack, sim_camera=options.camera)
     robot, show = stack.robot, stack.show
@@ -115,8 +151,8 @@ def run_sim(
         monitor = run.core("monitor")
         if monitor is not None:
             sim.monitor = monitor.monitor
-            if nodes == "threads":
-                sim.timings = _timings(run)
+        if nodes == "threads":
+            sim.timings = _timings(run)
         ctx = SimContext(stack, sim, run)
         steps = len(show.show.steps)
 
@@ -156,6 +192,14 @@ def run_sim(
             "goals_missed": sim.goals_missed,
             "loop_ms_median": float(np.median(sim.loop_ms)) if sim.loop_ms else None,
         },
+        # wall ms per stage: the simulator's ("render", "publish", "world" per frame;
+        # "commands", "radio", "goals" per tick) and, in-process, the nodes' own per tick
+        # ("tracker node": the tick's last frame, "planner node", "radio node")
+        "stages": sim.stage_ms(),
+        "loop_timing": sim.loop_timing(),
+        "camera": {"width": camera.width, "height": camera.height, "profile": options.camera},
+        "frames_shared_memory": sum(p.shm_puts for p in sim.payloads),
+        "frames_plain": sum(p.plain_puts for p in sim.payloads),
         "latency_ms": _latencies(sim, run),
         "safety": _safety(run),
         "firmware_frames": sim.bank.parser.frames,
