@@ -43,6 +43,8 @@ import cv2
 import numpy as np
 from numba import njit
 
+from tracker.stages import StageClock
+
 
 @dataclass(frozen=True)
 class DetectorConfig:
@@ -351,11 +353,18 @@ def detect_with_background(image: np.ndarray, bg: np.ndarray, cfg: DetectorConfi
     return detect_with_level(image, level_map(image.shape, bg, cfg), cfg)
 
 
-def detect_with_level(image: np.ndarray, level_px: np.ndarray, cfg: DetectorConfig) -> Blobs:
+def detect_with_level(
+    image: np.ndarray,
+    level_px: np.ndarray,
+    cfg: DetectorConfig,
+    stages: StageClock | None = None,
+) -> Blobs:
     """Blobs of ``image`` (h, w) uint8 whose pixels exceed ``level_px`` (h, w) uint8
-    (:func:`level_map`)."""
+    (:func:`level_map`); ``stages`` times the threshold and the blob statistics."""
     binary = cv2.compare(image, level_px, cv2.CMP_GT)
     pts = cv2.findNonZero(binary)  # (k, 1, 2) int32 [x, y], row by row
+    if stages is not None:
+        stages.lap("detect.threshold")
     if pts is None:
         return empty_blobs()
     uv, area, flux, cov = _blobs(
@@ -368,6 +377,8 @@ def detect_with_level(image: np.ndarray, level_px: np.ndarray, cfg: DetectorConf
         cfg.max_area,
         cfg.min_flux,
     )
+    if stages is not None:
+        stages.lap("detect.blobs")
     return Blobs(uv, area, flux, cov)
 
 
@@ -389,6 +400,7 @@ class BlobDetector:
         self.level: np.ndarray | None = None  # per pixel (level_map)
         self._age = 0
         self._shape: tuple[int, int] | None = None
+        self.stages: StageClock | None = None  # times the stages when set (Tracker.time_stages)
 
     def __call__(self, image: np.ndarray) -> Blobs:
         _check_image(image)
@@ -402,6 +414,8 @@ class BlobDetector:
             self.level = level_map(image.shape, self.background, cfg)
             self._shape = image.shape
             self._age = 0
+            if self.stages is not None:
+                self.stages.lap("detect.background")
         self._age += 1
         assert self.level is not None
-        return detect_with_level(image, self.level, cfg)
+        return detect_with_level(image, self.level, cfg, self.stages)

@@ -23,6 +23,7 @@ from tracker.detect import BlobDetector, DetectorConfig
 from tracker.frames import Frame, FrameError, validate_frame
 from tracker.hotspots import HotSpotConfig, HotSpots
 from tracker.ledcode import validate_codebook
+from tracker.stages import StageClock
 from tracker.tracks import TrackConfig, TrackManager, wrap_angle
 
 log = logging.getLogger(__name__)
@@ -138,6 +139,18 @@ class Tracker:
         du = self._to_arena(centre + [h, 0.0]) - self._to_arena(centre - [h, 0.0])
         dv = self._to_arena(centre + [0.0, h]) - self._to_arena(centre - [0.0, h])
         self._jacobian = np.stack([du[0], dv[0]], axis=1) / (2 * h)  # d(x, y) / d(u, v), m/px
+        self.stages: StageClock | None = None  # time_stages()
+
+    def time_stages(self, clock: StageClock | None) -> None:
+        """Time every frame's stages with ``clock`` (None: stop): after ``process``,
+        ``clock.seconds`` holds this frame's time per stage (``swarmstage bench``). Stages:
+        ``validate`` (the frame's checks), ``detect.background`` (the background refresh,
+        every ``background_every`` frames), ``detect.threshold``, ``detect.blobs``,
+        ``to_arena`` (undistortion, homography), ``tracks`` (hot-spot lookup, pairing,
+        association), ``hot_spots`` (learning), ``decode`` (the ID decoder), ``report`` (rows
+        and anonymous detections)."""
+        self.stages = clock
+        self.detect.stages = clock
 
     # ------------------------------------------------------------------ counters as attributes
 
@@ -172,6 +185,9 @@ class Tracker:
         else:
             image, index, stamp = frame
         index, stamp = int(index), float(stamp)
+        st = self.stages
+        if st is not None:
+            st.start()
         if not np.isfinite(stamp) or stamp <= self.last_stamp:
             self._skip(index, f"stamp {stamp} not after the previous {self.last_stamp}")
             return self._report(index, max(stamp, self.last_stamp) if np.isfinite(stamp) else 0.0)
@@ -181,6 +197,8 @@ class Tracker:
             self._skip(index, str(e))
             image = None
         self.last_stamp = stamp
+        if st is not None:
+            st.lap("validate")
         if image is None:
             xy = np.zeros((0, 2))
         else:
@@ -188,8 +206,12 @@ class Tracker:
             self.counters.frames += 1
             self.counters.blobs += len(blobs)
             xy = self._to_arena(blobs.uv)
+            if st is not None:
+                st.lap("to_arena")
         hot = self.hot_spots.match(xy)
         samples, born, lost, used = self.tracks.step(stamp, xy, hot, self.hot_spots.in_zone)
+        if st is not None:
+            st.lap("tracks")
         if image is not None:
             self.counters.stray_blobs += int((~used).sum())
             self.counters.hot_blobs += int(hot.sum())
@@ -199,13 +221,20 @@ class Tracker:
                 with_c = (pairs.c_a >= 0) | (pairs.c_b >= 0)
                 robot_end[pairs.ends[with_c].ravel()] = True
             self.hot_spots.update(stamp, xy, ~used, robot_end, self._arena_cov(blobs, ~used))
+            if st is not None:
+                st.lap("hot_spots")
         self._retire(lost)
         if self.decoder.capacity < self.tracks.capacity:
             self.decoder.grow(self.tracks.capacity)
         self.decoder.reset(born)
         self.decoder.push(stamp, samples, self.tracks.alive)
         self.counters.swaps_repaired = self.decoder.repairs
-        return self._report(index, stamp, self._anonymous(used) if image is not None else None)
+        if st is not None:
+            st.lap("decode")
+        out = self._report(index, stamp, self._anonymous(used) if image is not None else None)
+        if st is not None:
+            st.lap("report")
+        return out
 
     def _anonymous(self, used: np.ndarray) -> np.ndarray:
         """(a, 3) robot-shaped detections of this frame without a verified ID (TrackedPoses)."""

@@ -123,11 +123,23 @@ def frame_time(
     n: int, warmup: int, frames: int, seed: int = 0, profile: str = "realistic"
 ) -> dict[str, Any]:
     """Median ms of Tracker.process per 1280x1024 frame with n robots (rendering excluded),
-    measured after ``warmup`` frames, single-threaded OpenCV, on ``profile`` camera frames."""
+    measured after ``warmup`` frames, single-threaded OpenCV, on ``profile`` camera frames.
+
+    ``stages_ms``: the median CPU ms per frame of each stage (``Tracker.time_stages``; 0 in a
+    frame without it: the background refresh runs every 8th frame, so its mean is given too, in
+    ``stages_mean_ms``), measured on a second tracker fed the same frames in lockstep (which of
+    the two goes first alternates), so that the stage clock's own cost (a few microseconds)
+    stays out of the headline figures."""
     import cv2
 
+    from tracker.stages import StageClock
+
     cam, tracker, t, poses = _setup(n, seed, profile)
+    staged = _setup(n, seed, profile)[1]
+    clock = StageClock(time.thread_time)
+    staged.time_stages(clock)
     times, cpu = [], []
+    stages: list[dict[str, float]] = []
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
@@ -135,14 +147,21 @@ def frame_time(
             frame = cam.capture(poses[k], t[k], k)
             if frame is None:  # a dropped frame never reaches the tracker
                 continue
+            if k % 2:
+                staged.process(frame)
             c0, t0 = time.thread_time(), time.perf_counter()
             out = tracker.process(frame)
             dt, dc = time.perf_counter() - t0, time.thread_time() - c0
+            if k % 2 == 0:
+                staged.process(frame)
             if k >= warmup:
                 times.append(dt)
                 cpu.append(dc)
+                stages.append(dict(clock.seconds))
     finally:
         cv2.setNumThreads(threads)
+    names = sorted({name for s in stages for name in s})
+    per = {name: np.array([s.get(name, 0.0) for s in stages]) for name in names}
     return {
         "robots": n,
         "camera": profile,
@@ -153,6 +172,9 @@ def frame_time(
         "frames": len(times),
         "warmup_frames": warmup,
         "locked_at_end": int(out.locked.sum()),
+        "stages_ms": {k: round(1e3 * float(np.median(v)), 3) for k, v in per.items()},
+        "stages_mean_ms": {k: round(1e3 * float(np.mean(v)), 3) for k, v in per.items()},
+        "stages_cpu_median_ms": round(1e3 * float(np.median(sum(per.values()))), 3),
     }
 
 
