@@ -283,108 +283,34 @@ class CodeDecoder:
         inside its interval (circularly): a local grid of phase offsets x periods around the
         current clock, then the exact middle of the feasible phase interval at the best period.
         Ties between periods (two frames per bit reveal the drift only when a boundary crosses a
-        frame time) keep the previous period."""
+        frame time) keep the previous period; an ambiguous crossing is resolved by the locked
+        code or marked (:func:`_fit_clocks`, compiled: one pass per slot)."""
         cfg = self.cfg
-        sign = self.trans_s[rows]  # (r, T)
-        a = self.trans_a[rows] + sign * self.edge_shift
-        b = self.trans_b[rows] + sign * self.edge_shift
-        have = np.isfinite(a)
-        mid = np.where(have, 0.5 * (a + b), 0.0)
-        half = np.where(have, 0.5 * (b - a), 0.0)
-        new = ~self.has_phase[rows]
-        if np.any(new):
-            nr = rows[new]
-            newest = (self.trans_ptr[nr] - 1) % self.NT
-            self.phase[nr] = mid[np.flatnonzero(new), newest]
-            self.k0[nr] = 0
-            self.period[nr] = self.bit_period
-            self.has_phase[nr] = True
-        lo_p = self.bit_period / (1.0 + cfg.max_drift)
-        hi_p = self.bit_period / (1.0 - cfg.max_drift)
-        P = np.clip(self.period[rows, None] * (1.0 + self._period_steps[None, :]), lo_p, hi_p)
-        phi = self.phase[rows, None] + self._phase_steps[None, :] * self.period[rows, None]
-        score = _clock_scores(mid, half, have, phi, P)  # (r, f, p)
-        # ties: keep the previous period, then the previous phase
-        tie = np.abs(self._period_steps)[None, :] + 1e-2 * np.abs(self._phase_steps)[:, None]
-        score = score - 1e-4 * self.bit_period * tie[None, :, :]
-        flat = np.argmax(score.reshape(rows.size, -1), axis=1)
-        fi, pi = np.unravel_index(flat, score.shape[1:])
-        r_idx = np.arange(rows.size)
-        self._resolve_with_code(rows, score, phi, P, fi, pi)
-        Pb = P[r_idx, pi]
-        phi0 = phi[r_idx, fi]
-        # exact: unwrap every interval around the grid optimum, intersect, take the middle
-        n = np.round((mid - phi0[:, None]) / Pb[:, None])
-        lo = np.where(have, mid - half - n * Pb[:, None], -np.inf).max(axis=1)
-        hi = np.where(have, mid + half - n * Pb[:, None], np.inf).min(axis=1)
-        self.phase[rows] = 0.5 * (lo + hi)
-        self.period[rows] = Pb
-        # re-anchor the phase at the boundary nearest to now (the periods pivot there), counting
-        # the bits skipped so that bit labels stay the same
-        j = np.round((stamp - self.phase[rows]) / Pb).astype(np.int64)
-        self.phase[rows] += j * Pb
-        self.k0[rows] += j
-
-    def _resolve_with_code(
-        self,
-        rows: np.ndarray,
-        score: np.ndarray,
-        phi: np.ndarray,
-        P: np.ndarray,
-        fi: np.ndarray,
-        pi: np.ndarray,
-    ) -> None:
-        """When a drifting boundary crosses a frame time, two clocks (the boundary just before or
-        just after that frame) fit the transitions about equally well and they count the bits of
-        the last run differently. For a locked slot the code decides: take the candidate under
-        which the newest transition is a transition of the locked code with the seen value.
-        Updates ``fi``, ``pi`` in place."""
-        locked = self.lock_code[rows] >= 0
-        # the two candidates: the best clocks moved earlier / later by more than 1/8 bit
-        neg = self._phase_steps < -0.125
-        pos = self._phase_steps > 0.125
-        sc_neg = np.where(neg[None, :, None], score, -np.inf).reshape(rows.size, -1)
-        sc_pos = np.where(pos[None, :, None], score, -np.inf).reshape(rows.size, -1)
-        fn, fp = np.argmax(sc_neg, axis=1), np.argmax(sc_pos, axis=1)
-        r_idx = np.arange(rows.size)
-        tol = self.cfg.ambiguity * self.bit_period
-        s_neg, s_pos = sc_neg[r_idx, fn], sc_pos[r_idx, fp]
-        top = score.reshape(rows.size, -1).max(axis=1)
-        amb = (np.abs(s_neg - s_pos) < tol) & (np.maximum(s_neg, s_pos) >= top - tol)
-        # a slot still decoding: remember where its bit count may be off by one (see
-        # _try_recount); the code will tell once enough bits are in
-        un = np.flatnonzero(amb & ~locked)
-        if un.size:
-            us = rows[un]
-            newest = (self.trans_ptr[us] - 1) % self.NT
-            m = 0.5 * (self.trans_a[us, newest] + self.trans_b[us, newest])
-            kb = self.k0[us] + np.round((m - phi[un, fi[un]]) / P[un, pi[un]]).astype(np.int64)
-            self.cross_bit[us] = kb
-        amb &= locked
-        if not np.any(amb):
-            return
-        ri = np.flatnonzero(amb)
-        slots = rows[ri]
-        newest = (self.trans_ptr[slots] - 1) % self.NT
-        m = 0.5 * (self.trans_a[slots, newest] + self.trans_b[slots, newest])
-        after = self.samples[slots, (self.ptr - 1) % self.H]
-        code = self.codes[self.lock_code[slots]]  # (a, L)
-        ok = []
-        for flat in (fn[ri], fp[ri]):
-            f, p = np.unravel_index(flat, score.shape[1:])
-            Pc = P[ri, p]
-            kb = self.k0[slots] + np.round((m - phi[ri, f]) / Pc).astype(np.int64)
-            # code position of bit kb (lock_rot is the position of the oldest window bit)
-            rot = self.lock_rot[slots] + (self.W - 1) + kb - self.lock_end[slots]
-            e_now = code[np.arange(slots.size), rot % self.L]
-            e_before = code[np.arange(slots.size), (rot - 1) % self.L]
-            ok.append((e_now != e_before) & (e_now == after))
-        take_neg = ok[0] & ~ok[1]
-        take_pos = ok[1] & ~ok[0]
-        for take, flat in ((take_neg, fn[ri]), (take_pos, fp[ri])):
-            f, p = np.unravel_index(flat, score.shape[1:])
-            fi[ri[take]] = f[take]
-            pi[ri[take]] = p[take]
+        _fit_clocks(
+            rows,
+            stamp,
+            self.trans_a,
+            self.trans_b,
+            self.trans_s,
+            self.trans_ptr,
+            self.has_phase,
+            self.phase,
+            self.k0,
+            self.period,
+            self.lock_code,
+            self.lock_rot,
+            self.lock_end,
+            self.cross_bit,
+            self.samples[:, (self.ptr - 1) % self.H],
+            self.codes,
+            self._phase_steps,
+            self._period_steps,
+            self.edge_shift,
+            self.bit_period,
+            cfg.max_drift,
+            cfg.ambiguity * self.bit_period,
+            self.W,
+        )
 
     def _label(self, rows: np.ndarray, cols: np.ndarray) -> None:
         """Put the samples of ``rows`` at ring columns ``cols`` into their bits (current clock).
@@ -619,30 +545,135 @@ _SLOT_FIELDS = (
 
 
 @njit(cache=True)
-def _clock_scores(
-    mid: np.ndarray, half: np.ndarray, have: np.ndarray, phi: np.ndarray, P: np.ndarray
-) -> np.ndarray:
-    """(r, f, p) score of every candidate clock: the smallest margin (s) by which a transition's
-    nearest predicted boundary lies inside its interval (``mid`` +- ``half``, (r, T) s; ``have``
-    (r, T) the transitions held), for phases ``phi`` (r, f) s and periods ``P`` (r, p) s.
-    Compiled: the grid is r x f x p x T, a few hundred thousand terms for a large fleet."""
-    r, nf = phi.shape
-    npp = P.shape[1]
-    nt = mid.shape[1]
-    out = np.empty((r, nf, npp))
-    for i in range(r):
+def _fit_clocks(
+    rows, stamp, trans_a, trans_b, trans_s, trans_ptr, has_phase, phase, k0, period, lock_code,
+    lock_rot, lock_end, cross_bit, newest_sample, codes, phase_steps, period_steps, edge_shift,
+    bit_period, max_drift, tol, W,
+):  # fmt: skip
+    """CodeDecoder._update_clock compiled, slot by slot (in place: ``phase``, ``k0``,
+    ``period``, ``has_phase``, ``cross_bit``). For each slot of ``rows``:
+
+    1. the transitions' intervals (t_a, t_b], moved by ``edge_shift`` s (late for a falling
+       edge ``trans_s`` -1, early for a rising one), their middles and half widths; a slot
+       without a clock starts one at its newest transition (bit k0 = 0, nominal period);
+    2. the score of every candidate clock, phases ``phase + phase_steps * period`` x periods
+       ``period (1 + period_steps)`` (clipped to the drift range): the smallest margin (s) by
+       which a transition's nearest predicted boundary lies inside its interval; minus a
+       small tie-break (keep the previous period, then the previous phase); the best, the
+       first in (phase, period) order;
+    3. an ambiguous crossing (the best clocks moved earlier and later by more than 1/8 bit
+       score within ``tol`` s of each other and of the top): a slot still decoding marks
+       the bit in ``cross_bit``; a locked slot takes the one under which the newest
+       transition is one of its code's (``codes[lock_code]``) with the seen value
+       ``newest_sample``;
+    4. the exact middle of the feasible phase interval at the chosen period, re-anchored at
+       the boundary nearest to ``stamp`` (k0 counts the bits skipped)."""
+    nt = trans_a.shape[1]
+    nf = phase_steps.size
+    npp = period_steps.size
+    L = codes.shape[1]
+    lo_p = bit_period / (1.0 + max_drift)
+    hi_p = bit_period / (1.0 - max_drift)
+    c_tie = 1e-4 * bit_period
+    mid = np.empty(nt)
+    half = np.empty(nt)
+    have = np.empty(nt, np.bool_)
+    P = np.empty(npp)
+    phi = np.empty(nf)
+    score = np.empty((nf, npp))
+    best_f = np.empty(nf)
+    for a_i in range(rows.size):
+        s = rows[a_i]
+        for k in range(nt):
+            sign = trans_s[s, k]
+            a = trans_a[s, k] + sign * edge_shift
+            b = trans_b[s, k] + sign * edge_shift
+            have[k] = np.isfinite(a)
+            mid[k] = 0.5 * (a + b) if have[k] else 0.0
+            half[k] = 0.5 * (b - a) if have[k] else 0.0
+        newest = (trans_ptr[s] - 1) % nt
+        if not has_phase[s]:
+            phase[s] = mid[newest]
+            k0[s] = 0
+            period[s] = bit_period
+            has_phase[s] = True
+        for p in range(npp):
+            P[p] = min(max(period[s] * (1.0 + period_steps[p]), lo_p), hi_p)
+        for f in range(nf):
+            phi[f] = phase[s] + phase_steps[f] * period[s]
+        # the grid: the phases innermost (the compiler vectorises them)
+        for p in range(npp):
+            per = P[p]
+            for f in range(nf):
+                best_f[f] = np.inf
+            for k in range(nt):
+                if have[k]:
+                    m_k, h_k = mid[k], half[k]
+                    for f in range(nf):
+                        x = (m_k - phi[f]) / per
+                        margin = h_k - np.abs(x - np.rint(x)) * per
+                        best_f[f] = min(best_f[f], margin)
+            for f in range(nf):
+                tie = np.abs(period_steps[p]) + 1e-2 * np.abs(phase_steps[f])
+                score[f, p] = best_f[f] - c_tie * tie
+        # the best, the best moved earlier (fn, pn) and later (fq, pq), the first in order
+        fi, pi, fn, pn, fq, pq = 0, 0, -1, 0, -1, 0
         for f in range(nf):
             for p in range(npp):
-                period = P[i, p]
-                best = np.inf
-                for k in range(nt):
-                    if have[i, k]:
-                        x = (mid[i, k] - phi[i, f]) / period
-                        margin = half[i, k] - np.abs(x - np.rint(x)) * period
-                        if margin < best:
-                            best = margin
-                out[i, f, p] = best
-    return out
+                v = score[f, p]
+                if v > score[fi, pi]:
+                    fi, pi = f, p
+                if phase_steps[f] < -0.125 and (fn < 0 or v > score[fn, pn]):
+                    fn, pn = f, p
+                if phase_steps[f] > 0.125 and (fq < 0 or v > score[fq, pq]):
+                    fq, pq = f, p
+        if fn >= 0 and fq >= 0:
+            s_neg, s_pos = score[fn, pn], score[fq, pq]
+            top = score[fi, pi]
+            if abs(s_neg - s_pos) < tol and max(s_neg, s_pos) >= top - tol:
+                m = 0.5 * (trans_a[s, newest] + trans_b[s, newest])
+                if lock_code[s] < 0:
+                    # a slot still decoding: remember where its bit count may be off by one
+                    cross_bit[s] = k0[s] + np.int64(np.rint((m - phi[fi]) / P[pi]))
+                else:
+                    code = codes[lock_code[s]]
+                    # code position of the bit after the transition: lock_rot is the position
+                    # of the oldest window bit at bit lock_end
+                    at = lock_rot[s] + (W - 1) + k0[s] - lock_end[s]
+                    after = newest_sample[s]
+                    ok_n = _code_has_edge(code, at, m, phi[fn], P[pn], L, after)
+                    ok_q = _code_has_edge(code, at, m, phi[fq], P[pq], L, after)
+                    if ok_n and not ok_q:
+                        fi, pi = fn, pn
+                    elif ok_q and not ok_n:
+                        fi, pi = fq, pq
+        Pb = P[pi]
+        phi0 = phi[fi]
+        lo = -np.inf
+        hi = np.inf
+        for k in range(nt):
+            if have[k]:
+                n = np.rint((mid[k] - phi0) / Pb)
+                lo = max(lo, mid[k] - half[k] - n * Pb)
+                hi = min(hi, mid[k] + half[k] - n * Pb)
+        phase[s] = 0.5 * (lo + hi)
+        period[s] = Pb
+        # re-anchor the phase at the boundary nearest to now (the periods pivot there),
+        # counting the bits skipped so that bit labels stay the same
+        j = np.int64(np.rint((stamp - phase[s]) / Pb))
+        phase[s] += j * Pb
+        k0[s] += j
+
+
+@njit(cache=True, inline="always")
+def _code_has_edge(code, at, m, phi, P, L, after):
+    """Under the clock (phase ``phi``, period ``P``), the transition at ``m`` s falls on a
+    boundary where the locked ``code`` (of length ``L``, position ``at`` at bit 0 of the
+    clock's count) changes, to the seen value ``after``."""
+    rot = at + np.int64(np.rint((m - phi) / P))
+    e_now = code[rot % L]
+    e_before = code[(rot - 1) % L]
+    return e_now != e_before and e_now == after
 
 
 @njit(cache=True)

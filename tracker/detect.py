@@ -129,32 +129,13 @@ def level_map(shape: tuple[int, int], bg: np.ndarray, cfg: DetectorConfig) -> np
 
 
 @njit(cache=True)
-def _label_runs(idx, x, width, labels):
-    """8-connected components of the pixels at sorted linear indices ``idx`` (row-major, image
-    ``width``) with columns ``x``: writes each pixel's label into ``labels`` (k,) and returns
-    the count. Components are numbered in the order of their first pixel (row-major), the
-    order the rows' runs come in. Runs along the rows; a run joins the runs of the row above
-    that it touches (diagonals included) by union-find, the smaller run index the root."""
-    k = idx.size
-    if k == 0:
-        return 0
-    run_of = np.empty(k, np.int64)
-    start = np.empty(k, np.int64)
-    nr = 0
-    for i in range(k):
-        if i == 0 or idx[i] != idx[i - 1] + 1 or x[i] == 0:
-            start[nr] = i
-            nr += 1
-        run_of[i] = nr - 1
-    row = np.empty(nr, np.int64)
-    x0 = np.empty(nr, np.int64)
-    x1 = np.empty(nr, np.int64)
-    for r in range(nr):
-        s = start[r]
-        e = start[r + 1] - 1 if r + 1 < nr else k - 1
-        row[r] = idx[s] // width
-        x0[r] = x[s]
-        x1[r] = x[e]
+def _join_runs(row, x0, x1, run_label):
+    """8-connected components of the runs ``row``, ``x0``, ``x1`` (r,) int64 (sorted row-major,
+    no two touching in one row): writes each run's component into ``run_label`` (r,) and returns
+    the count. Components are numbered in the order of their first run. A run joins the runs
+    of the row above that it touches (diagonals included) by union-find, the smaller run index
+    the root."""
+    nr = row.size
     parent = np.arange(nr)
     # runs of the row above the current run's row: [prev_lo, prev_hi)
     prev_lo, prev_hi, cur_lo = 0, 0, 0
@@ -185,7 +166,6 @@ def _label_runs(idx, x, width, labels):
             elif b < a:
                 parent[a] = b
             q += 1
-    run_label = np.empty(nr, np.int64)
     count = 0
     for r in range(nr):
         a = r
@@ -196,133 +176,255 @@ def _label_runs(idx, x, width, labels):
             count += 1
         else:
             run_label[r] = run_label[a]
-    for i in range(k):
-        labels[i] = run_label[run_of[i]]
     return count
 
 
-@njit(cache=True)
-def _sums(label, count, x, y, w, out):
-    """Per label into ``out`` (count, 7): area, and the weighted sums of 1, x, y, x^2, y^2, xy
-    (in pixel order: what ``np.bincount`` adds)."""
-    out[:count] = 0.0
-    for i in range(label.size):
-        j = label[i]
-        wi = w[i]
-        wx = wi * x[i]
-        wy = wi * y[i]
-        out[j, 0] += 1.0
-        out[j, 1] += wi * 1.0
-        out[j, 2] += wx
-        out[j, 3] += wy
-        out[j, 4] += wx * x[i]
-        out[j, 5] += wy * y[i]
-        out[j, 6] += wx * y[i]
+try:  # LLVM's count-trailing-zeros, as numba exposes it (an internal module: a fallback below)
+    from numba.cpython.unsafe.numbers import trailing_zeros as _cttz
+except ImportError:  # pragma: no cover - depends on the numba version
+    _cttz = None
+
+if _cttz is not None:
+
+    @njit(cache=True, inline="always")
+    def _low_byte(v):
+        """Index (0-7) of the lowest non-zero byte of the non-zero uint64 ``v``."""
+        return np.int64(_cttz(v)) >> 3
+
+else:  # pragma: no cover
+
+    @njit(cache=True, inline="always")
+    def _low_byte(v):
+        """Index (0-7) of the lowest non-zero byte of the non-zero uint64 ``v``: how many
+        byte boundaries its lowest set bit lies above."""
+        low = v & (~v + np.uint64(1))
+        b = 0
+        for k in range(1, 8):
+            b += np.int64(low >= (np.uint64(1) << np.uint64(8 * k)))
+        return b
 
 
 @njit(cache=True)
-def _blob_sums(idx, x, y, value, level, width, split_area, split_level):
-    """Statistics (m, 7) per blob of the sparse pixels (sorted linear indices ``idx``, columns
-    ``x``, rows ``y``, grey ``value`` and ``level``): the components, each larger than
-    ``split_area`` pixels replaced by its cores at ``split_level`` when it has two or more
-    (module docstring). Rows: area, flux, sums of w x, w y, w x^2, w y^2, w x y."""
-    k = idx.size
-    label = np.empty(k, np.int64)
-    count = _label_runs(idx, x, width, label)
+def _runs(image, level_px, runs, pixels):
+    """The runs of the pixels of ``image`` (h, w) uint8 above ``level_px`` (h, w) uint8, row by
+    row, into ``runs`` (cap, 12) int64: row, x0, x1, the offset of its first pixel in
+    ``pixels``, then area and the sums over its pixels of w, w x, w y, w x^2, w y^2, w x y
+    (w = image - level, grey levels) and the peak grey level; and the runs' pixels' [grey
+    level, blob level] one after the other into ``pixels`` (cap, 2) uint8. Returns the
+    numbers of runs and pixels, (-1, -1) when the buffers are too small (the caller grows
+    them and calls again: a buffer reassigned inside these loops would slow every access).
+
+    The frame is read in bands of rows that stay in the cache: the comparison into a band
+    mask (one byte a pixel, a loop the compiler vectorises), the mask's 8-byte words that hold
+    a set pixel, the spans of set bytes in those words (bit operations), and the runs' sums
+    from the pixels while they are still in the cache."""
+    h, w = image.shape
+    img = image.reshape(-1)
+    lvl = level_px.reshape(-1)
+    band = max(1, 16384 // w)  # rows per band
+    mask = np.zeros(64 * (band * w // 64 + 2), np.uint8)  # whole groups of 8 words, one spare
+    words = mask.view(np.uint64)
+    group = np.empty(words.size // 8, np.uint64)
+    cap_r, cap_p = runs.shape[0], pixels.shape[0]
+    nr = 0
+    npx = 0
+    full = np.uint64(0xFFFFFFFFFFFFFFFF)
+    for y0 in range(0, h, band):
+        lo = y0 * w
+        hi = min(y0 + band, h) * w
+        m = hi - lo
+        a_img = img[lo:hi]
+        a_lvl = lvl[lo:hi]
+        for j in range(m):
+            mask[j] = np.uint8(a_img[j] > a_lvl[j])
+        for j in range(m, m + 64):
+            mask[j] = 0
+        # the band's 64-byte groups holding a set pixel (eight words OR-ed, vectorised)
+        nwb = (m + 7) // 8
+        ngb = (nwb + 7) // 8
+        for g in range(ngb):
+            k = 8 * g
+            group[g] = (
+                words[k] | words[k + 1] | words[k + 2] | words[k + 3]
+                | words[k + 4] | words[k + 5] | words[k + 6] | words[k + 7]
+            )  # fmt: skip
+        first = nr
+        for g in range(ngb):
+            if group[g] == 0:
+                continue
+            for i in range(8 * g, 8 * g + 8):
+                v = words[i]
+                if v == 0:
+                    continue
+                if nr + 8 > cap_r:  # room for this word's runs (at most 4, 8 across row ends)
+                    return -1, -1
+                v *= np.uint64(0xFF)  # set bytes 1 -> 0xFF
+                while v != 0:
+                    s = _low_byte(v)
+                    rest = ~v & (full << np.uint64(8 * s))  # the clear bytes from s on
+                    e = 7 if rest == 0 else _low_byte(rest) - 1
+                    a, b = lo + 8 * i + s, lo + 8 * i + e
+                    v = np.uint64(0) if e == 7 else v & (full << np.uint64(8 * (e + 1)))
+                    while a <= b:  # (a span crosses a row end only if w is not a multiple of 8)
+                        y = a // w
+                        stop = min(b, (y + 1) * w - 1)
+                        xa = a - y * w
+                        if nr > first and runs[nr - 1, 2] == xa - 1 and runs[nr - 1, 0] == y:
+                            runs[nr - 1, 2] = xa + (stop - a)  # the run goes on from the last word
+                        else:
+                            runs[nr, 0], runs[nr, 1], runs[nr, 2] = y, xa, xa + (stop - a)
+                            nr += 1
+                        a = stop + 1
+        # the band's runs: sums and pixels, from the cache
+        for r in range(first, nr):
+            y, xa, xb = runs[r, 0], runs[r, 1], runs[r, 2]
+            if npx + (xb - xa + 1) > cap_p:
+                return -1, -1
+            runs[r, 3] = npx
+            base = y * w
+            area = sw = swx = swy = swxx = swyy = swxy = peak = 0
+            for x in range(xa, xb + 1):
+                vi = img[base + x]
+                li = lvl[base + x]
+                pixels[npx, 0] = vi
+                pixels[npx, 1] = li
+                npx += 1
+                v_ = np.int64(vi)
+                wt = v_ - np.int64(li)
+                wx = wt * x
+                area += 1
+                sw += wt
+                swx += wx
+                swy += wt * y
+                swxx += wx * x
+                swyy += wt * y * y
+                swxy += wx * y
+                peak = max(peak, v_)
+            runs[r, 4], runs[r, 5], runs[r, 6], runs[r, 7] = area, sw, swx, swy
+            runs[r, 8], runs[r, 9], runs[r, 10], runs[r, 11] = swxx, swyy, swxy, peak
+    return nr, npx
+
+
+@njit(cache=True)
+def _blob_sums(image, level_px, runs, pixels, split_area, split_level):
+    """Statistics (m, 7) per blob of the pixels of ``image`` above ``level_px`` (buffers
+    ``runs``, ``pixels``: :func:`_runs`), and False when the buffers were too small: the
+    components, each larger than ``split_area`` pixels replaced by its cores at
+    ``split_level`` when it has two or more (module docstring). Rows: area, flux, sums of
+    w x, w y, w x^2, w y^2, w x y. A component's sums are added up per run in integers
+    (exact, in any order); a core's weights are not integers: its sums add its pixels one by
+    one in row-major order."""
+    nr, npx = _runs(image, level_px, runs, pixels)
+    if nr < 0:
+        return np.zeros((0, 7)), False
+    row = runs[:nr, 0].copy()
+    x0 = runs[:nr, 1].copy()
+    x1 = runs[:nr, 2].copy()
+    run_label = np.empty(nr, np.int64)
+    count = _join_runs(row, x0, x1, run_label)
+    total = np.zeros((count, 8), np.int64)
+    for r in range(nr):
+        j = run_label[r]
+        for c in range(7):
+            total[j, c] += runs[r, 4 + c]
+        total[j, 7] = max(total[j, 7], runs[r, 11])
     stats = np.empty((count, 7))
-    wgt = value - level
-    _sums(label, count, x, y, wgt, stats)
-    peak = np.zeros(count)
-    for i in range(k):
-        if value[i] > peak[label[i]]:
-            peak[label[i]] = value[i]
-    # core pixels of the big components, in pixel order
-    nbig = 0
     for j in range(count):
-        if stats[j, 0] > split_area:
-            nbig += 1
-    if nbig == 0:
-        return stats
-    core = np.empty(k, np.int64)
-    core_at = np.empty(k)
-    nc = 0
-    for i in range(k):
-        j = label[i]
-        if stats[j, 0] > split_area:
-            at = level[i] + split_level * (peak[j] - level[i])
-            if value[i] > at:
-                core[nc] = i
-                core_at[nc] = at
-                nc += 1
-    if nc == 0:
-        return stats
-    core = core[:nc]
-    core_label = np.empty(nc, np.int64)
-    n_core = _label_runs(idx[core], x[core], width, core_label)
+        for c in range(7):
+            stats[j, c] = np.float64(total[j, c])
+    # core runs: in the runs of the big components, the spans above the core level
+    # ``level + split_level (peak - level)``
+    cap = 0
+    for r in range(nr):
+        if total[run_label[r], 0] > split_area:
+            cap += (x1[r] - x0[r]) // 2 + 1
+    if cap == 0:
+        return stats, True
+    c_row = np.empty(cap, np.int64)
+    c_x0 = np.empty(cap, np.int64)
+    c_x1 = np.empty(cap, np.int64)
+    c_at = np.empty(cap, np.int64)  # where its pixels are in ``pixels``
+    c_of = np.empty(cap, np.int64)  # the component
+    nq = 0
+    for r in range(nr):
+        j = run_label[r]
+        if total[j, 0] <= split_area:
+            continue
+        peak = total[j, 7]
+        inside = False
+        for x in range(x0[r], x1[r] + 1):
+            k = runs[r, 3] + x - x0[r]
+            lv = np.float64(pixels[k, 1])
+            if pixels[k, 0] > lv + split_level * (peak - lv):
+                if not inside:
+                    c_row[nq], c_x0[nq], c_at[nq], c_of[nq] = row[r], x, k, j
+                    nq += 1
+                    inside = True
+                c_x1[nq - 1] = x
+            else:
+                inside = False
+    if nq == 0:
+        return stats, True
+    core_label = np.empty(nq, np.int64)
+    n_core = _join_runs(c_row[:nq], c_x0[:nq], c_x1[:nq], core_label)
     first_parent = np.zeros(n_core, np.int64)
-    for c in range(nc):
-        first_parent[core_label[c]] = label[core[c]]
+    for q in range(nq):
+        first_parent[core_label[q]] = c_of[q]
     cores_of = np.zeros(count, np.int64)
     for c in range(n_core):
         cores_of[first_parent[c]] += 1
-    # the cores of the components that split (weights I - split level), renumbered in order
-    keep = np.zeros(n_core, np.bool_)
-    for c in range(nc):
-        if cores_of[label[core[c]]] >= 2:
-            keep[core_label[c]] = True
+    # the cores of the components that split (weights I - core level), renumbered in order
     new_id = np.full(n_core, -1, np.int64)
     n_keep = 0
     for c in range(n_core):
-        if keep[c]:
+        if cores_of[first_parent[c]] >= 2:
             new_id[c] = n_keep
             n_keep += 1
     n_whole = 0
     for j in range(count):
         if cores_of[j] < 2:
             n_whole += 1
-    out = np.empty((n_whole + n_keep, 7))
+    out = np.zeros((n_whole + n_keep, 7))
     m = 0
     for j in range(count):
         if cores_of[j] < 2:
             out[m] = stats[j]
             m += 1
-    sub_label = np.empty(nc, np.int64)
-    sub_x = np.empty(nc)
-    sub_y = np.empty(nc)
-    sub_w = np.empty(nc)
-    ns = 0
-    for c in range(nc):
-        i = core[c]
-        if keep[core_label[c]]:
-            sub_label[ns] = new_id[core_label[c]]
-            sub_x[ns] = x[i]
-            sub_y[ns] = y[i]
-            sub_w[ns] = value[i] - core_at[c]
-            ns += 1
-    _sums(sub_label[:ns], n_keep, sub_x[:ns], sub_y[:ns], sub_w[:ns], out[n_whole:])
-    return out
+    for q in range(nq):
+        c = new_id[core_label[q]]
+        if c < 0:
+            continue
+        o = n_whole + c
+        s0, s1, s2, s3 = out[o, 0], out[o, 1], out[o, 2], out[o, 3]
+        s4, s5, s6 = out[o, 4], out[o, 5], out[o, 6]
+        y = np.float64(c_row[q])
+        peak = total[c_of[q], 7]
+        for xi in range(c_x0[q], c_x1[q] + 1):
+            k = c_at[q] + xi - c_x0[q]
+            lv = np.float64(pixels[k, 1])
+            wi = pixels[k, 0] - (lv + split_level * (peak - lv))
+            x = np.float64(xi)
+            wx = wi * x
+            wy = wi * y
+            s0 += 1.0
+            s1 += wi * 1.0
+            s2 += wx
+            s3 += wy
+            s4 += wx * x
+            s5 += wy * y
+            s6 += wx * y
+        out[o, 0], out[o, 1], out[o, 2], out[o, 3] = s0, s1, s2, s3
+        out[o, 4], out[o, 5], out[o, 6] = s4, s5, s6
+    return out, True
 
 
 @njit(cache=True)
-def _blobs(image, level_px, pts, split_area, split_level, min_area, max_area, min_flux):
-    """The blobs of the pixels ``pts`` (k, 2) [x, y] of ``image`` above ``level_px``, in the
-    order ``cv2.findNonZero`` gives them: (uv (m, 2), area (m,) int64, flux (m,), cov (m, 3))
-    of the components and cores (:func:`_blob_sums`) with ``min_area`` <= area <= ``max_area``
-    and flux >= ``min_flux`` (:class:`Blobs`)."""
-    k = pts.shape[0]
-    width = image.shape[1]
-    x = np.empty(k, np.int64)
-    y = np.empty(k, np.int64)
-    idx = np.empty(k, np.int64)
-    value = np.empty(k)
-    level = np.empty(k)
-    for i in range(k):
-        xi, yi = pts[i, 0], pts[i, 1]
-        x[i], y[i] = xi, yi
-        idx[i] = yi * width + xi
-        value[i] = image[yi, xi]
-        level[i] = level_px[yi, xi]
-    stats = _blob_sums(idx, x, y, value, level, width, split_area, split_level)
+def _blobs(image, level_px, runs, pixels, split_area, split_level, min_area, max_area, min_flux):
+    """The blobs of the pixels of ``image`` above ``level_px`` (buffers ``runs``, ``pixels``:
+    :func:`_runs`; the last output False: they were too small): (uv (m, 2),
+    area (m,) int64, flux (m,), cov (m, 3)) of the components and cores (:func:`_blob_sums`)
+    with ``min_area`` <= area <= ``max_area`` and flux >= ``min_flux`` (:class:`Blobs`)."""
+    stats, ok = _blob_sums(image, level_px, runs, pixels, split_area, split_level)
     m = 0
     for j in range(stats.shape[0]):
         a, f = stats[j, 0], stats[j, 1]
@@ -344,7 +446,7 @@ def _blobs(image, level_px, pts, split_area, split_level, min_area, max_area, mi
             cov[n, 1] = stats[j, 5] / f - v * v
             cov[n, 2] = stats[j, 6] / f - u * v
             n += 1
-    return uv, area, flux, cov
+    return uv, area, flux, cov, ok
 
 
 def detect_with_background(image: np.ndarray, bg: np.ndarray, cfg: DetectorConfig) -> Blobs:
@@ -353,30 +455,47 @@ def detect_with_background(image: np.ndarray, bg: np.ndarray, cfg: DetectorConfi
     return detect_with_level(image, level_map(image.shape, bg, cfg), cfg)
 
 
+class DetectScratch:
+    """Buffers of the compiled detection (:func:`_runs`), kept between frames and doubled
+    whenever a frame needs more: a frame allocates nothing large."""
+
+    def __init__(self, runs: int = 4096, pixels: int = 32768) -> None:
+        self.runs = np.empty((runs, 12), np.int64)
+        self.pixels = np.empty((pixels, 2), np.uint8)
+
+    def grow(self) -> None:
+        self.runs = np.empty((2 * self.runs.shape[0], 12), np.int64)
+        self.pixels = np.empty((2 * self.pixels.shape[0], 2), np.uint8)
+
+
 def detect_with_level(
     image: np.ndarray,
     level_px: np.ndarray,
     cfg: DetectorConfig,
     stages: StageClock | None = None,
+    scratch: DetectScratch | None = None,
 ) -> Blobs:
     """Blobs of ``image`` (h, w) uint8 whose pixels exceed ``level_px`` (h, w) uint8
-    (:func:`level_map`); ``stages`` times the threshold and the blob statistics."""
-    binary = cv2.compare(image, level_px, cv2.CMP_GT)
-    pts = cv2.findNonZero(binary)  # (k, 1, 2) int32 [x, y], row by row
-    if stages is not None:
-        stages.lap("detect.threshold")
-    if pts is None:
-        return empty_blobs()
-    uv, area, flux, cov = _blobs(
-        image,
-        level_px,
-        pts.reshape(-1, 2),
-        cfg.split_area,
-        cfg.split_level,
-        cfg.min_area,
-        cfg.max_area,
-        cfg.min_flux,
-    )
+    (:func:`level_map`); ``stages`` times it (``detect.blobs``); ``scratch`` the buffers to
+    use (a stream of frames keeps one)."""
+    scratch = scratch or DetectScratch()
+    image = np.ascontiguousarray(image)
+    level_px = np.ascontiguousarray(level_px)
+    while True:
+        uv, area, flux, cov, ok = _blobs(
+            image,
+            level_px,
+            scratch.runs,
+            scratch.pixels,
+            cfg.split_area,
+            cfg.split_level,
+            cfg.min_area,
+            cfg.max_area,
+            cfg.min_flux,
+        )
+        if ok:
+            break
+        scratch.grow()
     if stages is not None:
         stages.lap("detect.blobs")
     return Blobs(uv, area, flux, cov)
@@ -401,6 +520,7 @@ class BlobDetector:
         self._age = 0
         self._shape: tuple[int, int] | None = None
         self.stages: StageClock | None = None  # times the stages when set (Tracker.time_stages)
+        self.scratch = DetectScratch()
 
     def __call__(self, image: np.ndarray) -> Blobs:
         _check_image(image)
@@ -418,4 +538,4 @@ class BlobDetector:
                 self.stages.lap("detect.background")
         self._age += 1
         assert self.level is not None
-        return detect_with_level(image, self.level, cfg, self.stages)
+        return detect_with_level(image, self.level, cfg, self.stages, self.scratch)
