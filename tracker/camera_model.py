@@ -14,10 +14,12 @@ the right, v downwards.
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 import cv2
 import numpy as np
+from numba import njit
 
 
 class CameraLike(Protocol):
@@ -177,3 +179,108 @@ class CameraModel:
             & (uv[:, 1] >= -0.5 + margin)
             & (uv[:, 1] <= self.height - 0.5 - margin)
         )
+
+
+# -------------------------------------------------------------------- undistortion by table
+
+_TABLES: dict[tuple, tuple[np.ndarray, float]] = {}  # calibration -> (nodes, step): built once
+_TABLES_KEPT = 16
+
+
+class UndistortTable:
+    """The tracker's pixel -> arena mapping by table: :meth:`CameraModel.undistort` (exact) at
+    the nodes of a square grid every ``step`` px over the image (one node beyond the near
+    edges, two beyond the far ones), interpolated at any point by cubic convolution
+    (Catmull-Rom, 4 x 4 nodes), then the inverse homography; compiled, a few microseconds for
+    a frame's blobs instead of an iterative undistortion per blob.
+
+    The table checks itself when it is built: the interpolation against the exact inverse at
+    the middle of every cell; while the largest difference there exceeds a quarter of
+    ``max_error`` px (elsewhere in a cell it stays within a few times that) the step is
+    halved. On the default camera (k1 = -0.12) step 16 px gives < 1e-4 px everywhere. Tables
+    are shared between trackers of one calibration (built once per process). Points must lie
+    inside the image (blob centroids do); outside it the lookup clamps to the border cells."""
+
+    def __init__(self, model: CameraModel, *, step: float = 16.0, max_error: float = 1e-3) -> None:
+        self.model = model
+        key = (model.width, model.height, model.K.tobytes(), model.dist.tobytes(), step, max_error)
+        if key not in _TABLES:
+            if len(_TABLES) >= _TABLES_KEPT:
+                _TABLES.pop(next(iter(_TABLES)))
+            _TABLES[key] = _build_table(model, step, max_error)
+        self.nodes, self.step = _TABLES[key]
+
+    def undistort(self, uv: np.ndarray) -> np.ndarray:
+        """(n, 2) distorted image pixels -> (n, 2) undistorted pixels."""
+        uv = np.ascontiguousarray(_points(uv, "uv"))
+        return _table_lookup(self.nodes, self.step, uv, np.eye(3), False)
+
+    def pixels_to_arena(self, uv: np.ndarray) -> np.ndarray:
+        """(n, 2) distorted image pixels -> (n, 2) LED-plane metres."""
+        uv = np.ascontiguousarray(_points(uv, "uv"))
+        return _table_lookup(self.nodes, self.step, uv, self.model.H_inv, True)
+
+
+def _build_table(model: CameraModel, step: float, max_error: float) -> tuple[np.ndarray, float]:
+    """(nodes (gy, gx, 2) undistorted pixels at u = (i - 1) step, v = (j - 1) step, step) with
+    the interpolation within ``max_error`` / 4 px of the exact inverse at every cell's middle."""
+    while True:
+        gx = np.arange(-1, math.ceil((model.width - 1) / step) + 3) * step
+        gy = np.arange(-1, math.ceil((model.height - 1) / step) + 3) * step
+        grid = np.stack(np.meshgrid(gx, gy), axis=-1).reshape(-1, 2)
+        nodes = model.undistort(grid).reshape(gy.size, gx.size, 2)
+        mx = np.minimum(gx[1:-2] + 0.5 * step, model.width - 1)
+        my = np.minimum(gy[1:-2] + 0.5 * step, model.height - 1)
+        mid = np.stack(np.meshgrid(mx, my), axis=-1).reshape(-1, 2)
+        err = np.abs(_table_lookup(nodes, step, mid, np.eye(3), False) - model.undistort(mid))
+        if err.max() <= 0.25 * max_error or step <= 1.0:
+            return nodes, float(step)
+        step /= 2
+
+
+@njit(cache=True, inline="always")
+def _catmull_rom(t):
+    """Cubic convolution weights (Keys, a = -0.5) of the nodes at offsets -1, 0, 1, 2 for a
+    point at ``t`` in [0, 1) past node 0."""
+    t2 = t * t
+    t3 = t2 * t
+    return (
+        -0.5 * t3 + t2 - 0.5 * t,
+        1.5 * t3 - 2.5 * t2 + 1.0,
+        -1.5 * t3 + 2.0 * t2 + 0.5 * t,
+        0.5 * t3 - 0.5 * t2,
+    )
+
+
+@njit(cache=True)
+def _table_lookup(nodes, step, uv, H, homography):
+    """(n, 2) ``nodes`` (gy, gx, 2) interpolated at ``uv`` (n, 2) px (UndistortTable), then
+    mapped through the 3x3 ``H`` (with projective division) when ``homography``."""
+    n = uv.shape[0]
+    gy, gx = nodes.shape[0], nodes.shape[1]
+    out = np.empty((n, 2))
+    for k in range(n):
+        fx = uv[k, 0] / step + 1.0
+        fy = uv[k, 1] / step + 1.0
+        i = min(max(int(np.floor(fx)), 1), gx - 3)
+        j = min(max(int(np.floor(fy)), 1), gy - 3)
+        wx = _catmull_rom(fx - i)
+        wy = _catmull_rom(fy - j)
+        u = 0.0
+        v = 0.0
+        for b in range(4):
+            ru = 0.0
+            rv = 0.0
+            for a in range(4):
+                ru += wx[a] * nodes[j - 1 + b, i - 1 + a, 0]
+                rv += wx[a] * nodes[j - 1 + b, i - 1 + a, 1]
+            u += wy[b] * ru
+            v += wy[b] * rv
+        if homography:
+            x = H[0, 0] * u + H[0, 1] * v + H[0, 2]
+            y = H[1, 0] * u + H[1, 1] * v + H[1, 2]
+            w = H[2, 0] * u + H[2, 1] * v + H[2, 2]
+            out[k, 0], out[k, 1] = x / w, y / w
+        else:
+            out[k, 0], out[k, 1] = u, v
+    return out

@@ -249,6 +249,7 @@ def _runs(image, level_px, runs, pixels):
                 | words[k + 4] | words[k + 5] | words[k + 6] | words[k + 7]
             )  # fmt: skip
         first = nr
+        y, row_lo = y0, lo  # the row of the span at hand, its first pixel's flat index
         for g in range(ngb):
             if group[g] == 0:
                 continue
@@ -266,9 +267,11 @@ def _runs(image, level_px, runs, pixels):
                     a, b = lo + 8 * i + s, lo + 8 * i + e
                     v = np.uint64(0) if e == 7 else v & (full << np.uint64(8 * (e + 1)))
                     while a <= b:  # (a span crosses a row end only if w is not a multiple of 8)
-                        y = a // w
-                        stop = min(b, (y + 1) * w - 1)
-                        xa = a - y * w
+                        while a >= row_lo + w:  # the spans come in order: no division
+                            y += 1
+                            row_lo += w
+                        stop = min(b, row_lo + w - 1)
+                        xa = a - row_lo
                         if nr > first and runs[nr - 1, 2] == xa - 1 and runs[nr - 1, 0] == y:
                             runs[nr - 1, 2] = xa + (stop - a)  # the run goes on from the last word
                         else:

@@ -41,7 +41,7 @@ def cell_lists(xy, size):
     return cx, cy, gw, gh, head, nxt, x0, y0, size
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def nearest_in_cells(px, py, xy, tol, gw, gh, head, nxt, x0, y0, size):
     """Index of the point of ``xy`` nearest to (px, py) within ``tol`` (<= the cell size), -1
     if none; the grid from :func:`cell_lists`."""

@@ -1,11 +1,12 @@
 """The tracker: frames in, robot poses with locked IDs out (docs/architecture.md section 5).
 
 Per frame: validate the image, detect blobs (``tracker.detect``: local threshold over the
-background, merged blobs split), map their centroids to arena metres (``CameraModel``:
-undistortion, inverse homography), flag the blobs on learned static hot spots
-(``tracker.hotspots``), pair R/F with C and associate them to tracks (``tracker.tracks``), feed
-every track's C sample to the ID decoder (``tracker.decode``) and report one row per known robot,
-plus the robot-shaped detections that have no verified ID (``TrackedPoses.anonymous``).
+background, merged blobs split), map their centroids to arena metres (``CameraModel``'s
+undistortion by table, ``UndistortTable``, then the inverse homography), flag the blobs on
+learned static hot spots (``tracker.hotspots``), pair R/F with C and associate them to tracks
+(``tracker.tracks``), feed every track's C sample to the ID decoder (``tracker.decode``) and
+report one row per known robot, plus the robot-shaped detections that have no verified ID
+(``TrackedPoses.anonymous``).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from tracker.camera_model import CameraModel, apply_homography
+from tracker.camera_model import CameraModel, UndistortTable
 from tracker.decode import CodeDecoder, DecoderConfig
 from tracker.detect import BlobDetector, DetectorConfig
 from tracker.frames import Frame, FrameError, validate_frame
@@ -134,6 +135,7 @@ class Tracker:
         self.last_seen = np.full(n, -np.inf)
         self.counters = TrackerCounters()
         self.last_stamp = -np.inf
+        self.to_arena_table = UndistortTable(self.model)  # blob centroids -> arena metres
         centre = np.array([[0.5 * (self.model.width - 1), 0.5 * (self.model.height - 1)]])
         h = 0.5
         du = self._to_arena(centre + [h, 0.0]) - self._to_arena(centre - [h, 0.0])
@@ -286,7 +288,7 @@ class Tracker:
     def _to_arena(self, uv: np.ndarray) -> np.ndarray:
         if uv.shape[0] == 0:
             return np.zeros((0, 2))
-        return apply_homography(self.model.H_inv, self.model.undistort(uv, refine=False))
+        return self.to_arena_table.pixels_to_arena(uv)
 
     def _skip(self, index: int, reason: str) -> None:
         self.counters.skipped_frames += 1

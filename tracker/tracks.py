@@ -98,8 +98,22 @@ def _pair_search(xy, spacing, tolerance, c_offset, c_tolerance):
     m = xy.shape[0]
     reach = spacing + tolerance
     cx, cy, gw, gh, head, nxt, x0, y0, size = cell_lists(xy, reach)
-    ea = np.empty(8 * m + 8, np.int64)
-    eb = np.empty(8 * m + 8, np.int64)
+    # two passes, counting then storing: an array reassigned inside the loops would slow
+    # every access in them
+    k = 0
+    for i in range(m):
+        for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, gh)):
+            for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, gw)):
+                j = head[gy * gw + gx]
+                while j >= 0:
+                    if j > i:
+                        dx, dy = xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1]
+                        d = np.sqrt(dx * dx + dy * dy)
+                        if d <= reach and abs(d - spacing) <= tolerance:
+                            k += 1
+                    j = nxt[j]
+    ea = np.empty(k, np.int64)
+    eb = np.empty(k, np.int64)
     k = 0
     for i in range(m):
         start = k
@@ -111,9 +125,6 @@ def _pair_search(xy, spacing, tolerance, c_offset, c_tolerance):
                         dx, dy = xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1]
                         d = np.sqrt(dx * dx + dy * dy)
                         if d <= reach and abs(d - spacing) <= tolerance:
-                            if k == ea.size:
-                                ea = np.concatenate((ea, np.empty(ea.size, np.int64)))
-                                eb = np.concatenate((eb, np.empty(eb.size, np.int64)))
                             ea[k], eb[k] = i, j
                             k += 1
                     j = nxt[j]

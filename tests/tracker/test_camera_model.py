@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swarmstage.config import load_arena
-from tracker.camera_model import CameraModel, CameraModelError, apply_homography
+from tracker.camera_model import CameraModel, CameraModelError, UndistortTable, apply_homography
 
 
 @dataclass
@@ -137,3 +137,37 @@ def test_round_trip_property(f, c, k, p, rot, height):
     xy = _grid(0.6, 15)
     back = cam.pixels_to_arena(cam.arena_to_pixels(xy))
     assert np.max(np.abs(back - xy)) < 1e-6
+
+
+@pytest.mark.parametrize("which", ["default", "tilted"])
+def test_undistort_table_matches_the_exact_inverse(which):
+    """The tracker's table (UndistortTable) against CameraModel.undistort (exact) and
+    cv2.undistortPoints (what the tracker used before), over the whole image, to < 0.001 px;
+    pixel -> arena through the table agrees to < 1 um."""
+    cam = CameraModel(load_arena().camera if which == "default" else _tilted())
+    table = UndistortTable(cam)
+    rng = np.random.default_rng(3)
+    uv = np.column_stack([rng.uniform(0, 1279, 20000), rng.uniform(0, 1023, 20000)])
+    uv = np.concatenate([uv, [[0.0, 0.0], [1279.0, 1023.0], [0.0, 1023.0], [1279.0, 0.0]]])
+    exact = cam.undistort(uv)
+    assert np.max(np.abs(table.undistort(uv) - exact)) < 1e-3
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+    opencv = cv2.undistortPoints(uv.reshape(-1, 1, 2), cam.K, cam.dist, P=cam.K, criteria=crit)
+    assert np.max(np.abs(table.undistort(uv) - opencv.reshape(-1, 2))) < 1e-3
+    inside = cam.in_image(cam.arena_to_pixels(cam.pixels_to_arena(uv)))
+    assert inside.all()
+    err = np.abs(table.pixels_to_arena(uv) - cam.pixels_to_arena(uv))
+    assert np.max(err) < 1e-6  # m
+    assert table.step <= 16.0
+    assert UndistortTable(cam).nodes is table.nodes  # built once per calibration
+
+
+def test_undistort_table_refines_its_step_for_a_strong_lens():
+    c = _tilted()
+    c.dist = np.array([-0.45, 0.25, 0.002, -0.002, -0.05])
+    cam = CameraModel(c)
+    coarse = UndistortTable(cam, step=64.0, max_error=1e-3)
+    assert coarse.step < 64.0  # halved until the cell middles were within 1e-3 / 4 px
+    g = np.stack(np.meshgrid(np.linspace(0, 1279, 301), np.linspace(0, 1023, 241)), -1)
+    uv = g.reshape(-1, 2)
+    assert np.max(np.abs(coarse.undistort(uv) - cam.undistort(uv))) < 1e-3
