@@ -347,31 +347,34 @@ class CodeDecoder:
         t_label = self.stamps[col]
         if not np.isfinite(t_label):
             return
-        kl = self.k0[rows] + np.floor((t_label - self.phase[rows]) / self.period[rows]).astype(
-            np.int64
+        # the windows of the slots with a new final bit, the distance of a locked slot's to
+        # the predicted continuation of its code (compiled: _windows)
+        sel, end, bits, nvalid, d_all = _windows(
+            rows,
+            t_label,
+            self.k0,
+            self.phase,
+            self.period,
+            self.last_end,
+            self.bit_tag,
+            self.bit_on,
+            self.bit_off,
+            self.lock_code,
+            self.lock_rot,
+            self.lock_end,
+            self.table,
+            self.W,
+            self.WB,
+            self.L,
         )
-        end = kl - 1  # the newest final bit: its samples are all labelled
-        Kw = end[:, None] - self.W + 1 + np.arange(self.W)[None, :]  # (r, W), oldest first
-        cell = Kw % self.WB
-        r2 = rows[:, None]
-        have = self.bit_tag[r2, cell] == Kw
-        bits = np.where(have, np.sign(self.bit_on[r2, cell] - self.bit_off[r2, cell]), 0).astype(
-            np.float32
-        )  # +1 on, -1 off, 0 erasure
-        newbit = end != self.last_end[rows]
-        self.last_end[rows] = end
-        rows, bits, end = rows[newbit], bits[newbit], end[newbit]
+        rows = rows[sel]
         if rows.size == 0:
             return
-        nvalid = np.abs(bits).sum(axis=1).astype(np.int64)
         self.nvalid[rows] = nvalid
-        # locked slots: distance of the window to the predicted continuation of their code
         locked = self.lock_code[rows] >= 0
         li = np.flatnonzero(locked)
         lr = rows[li]
-        rot = (self.lock_rot[lr] + (end[li] - self.lock_end[lr])) % self.L
-        expect = self.table[self.lock_code[lr] * self.L + rot]  # (k, W) +-1
-        d_lock = np.rint((nvalid[li] - (bits[li] * expect).sum(axis=1)) / 2).astype(np.int64)
+        d_lock = d_all[li]
         # the full match against every codeword: slots decoding, and locked slots in doubt
         full = ~locked
         full[li] = (d_lock > 0) | self.suspect[lr]
@@ -674,6 +677,54 @@ def _code_has_edge(code, at, m, phi, P, L, after):
     e_now = code[rot % L]
     e_before = code[(rot - 1) % L]
     return e_now != e_before and e_now == after
+
+
+@njit(cache=True)
+def _windows(
+    rows, t_label, k0, phase, period, last_end, bit_tag, bit_on, bit_off, lock_code, lock_rot,
+    lock_end, table, W, WB, L,
+):  # fmt: skip
+    """The matching windows of CodeDecoder._evaluate, compiled. For each slot of ``rows`` the
+    newest final bit ``end`` (the one before the bit the sample labelled now, at
+    ``t_label`` s, falls in); the slots whose ``end`` moved since ``last_end`` (updated in
+    place) are returned: their positions in ``rows`` (n,), ``end`` (n,), the window's last
+    ``W`` bits oldest first (n, W) float32 (+1 on, -1 off, 0 erasure: a bit without samples
+    or with as many on as off), ``nvalid`` (n,) bits not erased, and for a locked slot the
+    distance of its window to its code's continuation (``table`` row lock_code * L + rot),
+    -1 for the others."""
+    r = rows.size
+    sel = np.empty(r, np.int64)
+    ends = np.empty(r, np.int64)
+    bits = np.zeros((r, W), np.float32)
+    nvalid = np.zeros(r, np.int64)
+    dist = np.full(r, -1, np.int64)
+    n = 0
+    for a in range(r):
+        s = rows[a]
+        end = k0[s] + np.int64(np.floor((t_label - phase[s]) / period[s])) - 1
+        if end == last_end[s]:
+            continue
+        last_end[s] = end
+        sel[n], ends[n] = a, end
+        nv = 0
+        for j in range(W):
+            K = end - W + 1 + j
+            c = K % WB
+            if bit_tag[s, c] == K:
+                d = np.int64(bit_on[s, c]) - np.int64(bit_off[s, c])
+                if d != 0:
+                    bits[n, j] = 1.0 if d > 0 else -1.0
+                    nv += 1
+        nvalid[n] = nv
+        if lock_code[s] >= 0:
+            rot = (lock_rot[s] + (end - lock_end[s])) % L
+            row = lock_code[s] * L + rot
+            dot = np.float32(0.0)
+            for j in range(W):
+                dot += bits[n, j] * table[row, j]
+            dist[n] = np.int64(np.rint((nv - dot) / 2))
+        n += 1
+    return sel[:n], ends[:n], bits[:n], nvalid[:n], dist[:n]
 
 
 @njit(cache=True)
