@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from tracker.grid import nearest_within
 
@@ -100,17 +101,18 @@ class HotSpots:
     def in_zone(self, points: np.ndarray) -> np.ndarray:
         """(p,) bool: points (p, 2) m inside a learned hot spot's zone (a lookup in the sorted
         cells of a ``raster`` m grid that the zones cover, drawn when the zones change)."""
-        out = np.zeros(points.shape[0], dtype=bool)
         cells = self._zone_cells
         if points.shape[0] == 0 or cells.size == 0:
-            return out
-        ij = np.floor((points - self._raster_origin) / self.cfg.raster).astype(np.int64)
+            return np.zeros(points.shape[0], dtype=bool)
         w, h = self._raster_size
-        ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-        key = ij[ok, 1] * w + ij[ok, 0]
-        pos = np.minimum(np.searchsorted(cells, key), cells.size - 1)
-        out[ok] = cells[pos] == key
-        return out
+        return _in_cells(
+            np.ascontiguousarray(points, dtype=np.float64),
+            self._raster_origin,
+            self.cfg.raster,
+            w,
+            h,
+            cells,
+        )
 
     def _draw_raster(self) -> None:
         """The cells (of a ``raster`` grid over the zones' bounding box) whose centres lie in a
@@ -211,3 +213,19 @@ class HotSpots:
                 setattr(self, name, getattr(self, name)[keep])
         if zones_changed:  # learned spots stay put: their zones are unchanged otherwise
             self._zones()
+
+
+@njit(cache=True)
+def _in_cells(points, origin, raster, w, h, cells):
+    """(p,) bool: the ``raster`` m cell of each of ``points`` (p, 2) m, on the grid of ``w`` x
+    ``h`` cells from ``origin`` (2,), is one of the sorted linear indices ``cells``."""
+    out = np.zeros(points.shape[0], np.bool_)
+    for k in range(points.shape[0]):
+        fi = np.floor((points[k, 0] - origin[0]) / raster)
+        fj = np.floor((points[k, 1] - origin[1]) / raster)
+        if not (0.0 <= fi < w and 0.0 <= fj < h):  # (not finite: outside)
+            continue
+        key = np.int64(fj) * w + np.int64(fi)
+        pos = min(np.searchsorted(cells, key), cells.size - 1)
+        out[k] = cells[pos] == key
+    return out
