@@ -1,11 +1,12 @@
 """The tracker: frames in, robot poses with locked IDs out (docs/architecture.md section 5).
 
 Per frame: validate the image, detect blobs (``tracker.detect``: local threshold over the
-background, merged blobs split), map their centroids to arena metres (``CameraModel``:
-undistortion, inverse homography), flag the blobs on learned static hot spots
-(``tracker.hotspots``), pair R/F with C and associate them to tracks (``tracker.tracks``), feed
-every track's C sample to the ID decoder (``tracker.decode``) and report one row per known robot,
-plus the robot-shaped detections that have no verified ID (``TrackedPoses.anonymous``).
+background, merged blobs split), map their centroids to arena metres (``CameraModel``'s
+undistortion by table, ``UndistortTable``, then the inverse homography), flag the blobs on
+learned static hot spots (``tracker.hotspots``), pair R/F with C and associate them to tracks
+(``tracker.tracks``), feed every track's C sample to the ID decoder (``tracker.decode``) and
+report one row per known robot, plus the robot-shaped detections that have no verified ID
+(``TrackedPoses.anonymous``).
 """
 
 from __future__ import annotations
@@ -17,12 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from tracker.camera_model import CameraModel, apply_homography
+from tracker.camera_model import CameraModel, UndistortTable
 from tracker.decode import CodeDecoder, DecoderConfig
 from tracker.detect import BlobDetector, DetectorConfig
 from tracker.frames import Frame, FrameError, validate_frame
 from tracker.hotspots import HotSpotConfig, HotSpots
 from tracker.ledcode import validate_codebook
+from tracker.stages import StageClock
 from tracker.tracks import TrackConfig, TrackManager, wrap_angle
 
 log = logging.getLogger(__name__)
@@ -138,11 +140,24 @@ class Tracker:
         self.last_seen = np.full(n, -np.inf)
         self.counters = TrackerCounters()
         self.last_stamp = -np.inf
+        self.to_arena_table = UndistortTable(self.model)  # blob centroids -> arena metres
         centre = np.array([[0.5 * (self.model.width - 1), 0.5 * (self.model.height - 1)]])
         h = 0.5
         du = self._to_arena(centre + [h, 0.0]) - self._to_arena(centre - [h, 0.0])
         dv = self._to_arena(centre + [0.0, h]) - self._to_arena(centre - [0.0, h])
         self._jacobian = np.stack([du[0], dv[0]], axis=1) / (2 * h)  # d(x, y) / d(u, v), m/px
+        self.stages: StageClock | None = None  # time_stages()
+
+    def time_stages(self, clock: StageClock | None) -> None:
+        """Time every frame's stages with ``clock`` (None: stop): after ``process``,
+        ``clock.seconds`` holds this frame's time per stage (``swarmstage bench``). Stages:
+        ``validate`` (the frame's checks), ``detect.background`` (the background refresh,
+        every ``background_every`` frames), ``detect.threshold``, ``detect.blobs``,
+        ``to_arena`` (undistortion, homography), ``tracks`` (hot-spot lookup, pairing,
+        association), ``hot_spots`` (learning), ``decode`` (the ID decoder), ``report`` (rows
+        and anonymous detections)."""
+        self.stages = clock
+        self.detect.stages = clock
 
     # ------------------------------------------------------------------ counters as attributes
 
@@ -177,6 +192,9 @@ class Tracker:
         else:
             image, index, stamp = frame
         index, stamp = int(index), float(stamp)
+        st = self.stages
+        if st is not None:
+            st.start()
         if not np.isfinite(stamp) or stamp <= self.last_stamp:
             self._skip(index, f"stamp {stamp} not after the previous {self.last_stamp}")
             return self._report(index, max(stamp, self.last_stamp) if np.isfinite(stamp) else 0.0)
@@ -186,6 +204,8 @@ class Tracker:
             self._skip(index, str(e))
             image = None
         self.last_stamp = stamp
+        if st is not None:
+            st.lap("validate")
         if image is None:
             xy = np.zeros((0, 2))
         else:
@@ -193,8 +213,12 @@ class Tracker:
             self.counters.frames += 1
             self.counters.blobs += len(blobs)
             xy = self._to_arena(blobs.uv)
+            if st is not None:
+                st.lap("to_arena")
         hot = self.hot_spots.match(xy)
         samples, born, lost, used = self.tracks.step(stamp, xy, hot, self.hot_spots.in_zone)
+        if st is not None:
+            st.lap("tracks")
         if image is not None:
             self.counters.stray_blobs += int((~used).sum())
             self.counters.hot_blobs += int(hot.sum())
@@ -210,13 +234,20 @@ class Tracker:
                     robot_end[c[(c >= 0) & ~pairs.hot_end]] = True
             robot_end |= self._near_lost_robots(xy)
             self.hot_spots.update(stamp, xy, ~used, robot_end, self._arena_cov(blobs, ~used))
+            if st is not None:
+                st.lap("hot_spots")
         self._retire(lost)
         if self.decoder.capacity < self.tracks.capacity:
             self.decoder.grow(self.tracks.capacity)
         self.decoder.reset(born)
         self.decoder.push(stamp, samples, self.tracks.alive)
         self.counters.swaps_repaired = self.decoder.repairs
-        return self._report(index, stamp, self._anonymous(used) if image is not None else None)
+        if st is not None:
+            st.lap("decode")
+        out = self._report(index, stamp, self._anonymous(used) if image is not None else None)
+        if st is not None:
+            st.lap("report")
+        return out
 
     def _near_lost_robots(self, xy: np.ndarray) -> np.ndarray:
         """(b,) bool: blobs within ``LOST_ROBOT_REACH`` of where a robot off its track was last
@@ -285,7 +316,7 @@ class Tracker:
     def _to_arena(self, uv: np.ndarray) -> np.ndarray:
         if uv.shape[0] == 0:
             return np.zeros((0, 2))
-        return apply_homography(self.model.H_inv, self.model.undistort(uv, refine=False))
+        return self.to_arena_table.pixels_to_arena(uv)
 
     def _skip(self, index: int, reason: str) -> None:
         self.counters.skipped_frames += 1
