@@ -53,9 +53,17 @@ def _check(result, steps: int, *, per_step_spin: bool = True) -> None:
         if per_step_spin:
             assert tr.spin_fraction <= SPIN_FRACTION_MAX, (tr.name, tr.spin_fraction)
         assert tr.reversals_median <= REVERSALS_MEDIAN_MAX, (tr.name, tr.reversals_median)
-    rest = result.summary()["at_rest"]
-    assert rest["spin_fraction"] <= SPIN_FRACTION_MAX, rest
-    assert rest["reversals_median"] <= REVERSALS_MEDIAN_MAX, rest
+    # over the checked steps' at-goal ticks: a run cut by its duration also counts the first
+    # second of the next step, where robots whose new goal lies within 1 cm turn towards it
+    # (7-8 such ticks of the ring's start moved the 17 s run's figure between 1.00 % and 1.13 %)
+    checked = result.transitions[:steps]
+    ticks = sum(tr.at_rest_ticks for tr in checked)
+    spinning = sum(tr.spin_fraction * tr.at_rest_ticks for tr in checked)
+    assert spinning / ticks <= SPIN_FRACTION_MAX, (spinning, ticks)
+    if len(result.transitions) == steps:  # the whole run: the summary's own figures
+        rest = result.summary()["at_rest"]
+        assert rest["spin_fraction"] <= SPIN_FRACTION_MAX, rest
+        assert rest["reversals_median"] <= REVERSALS_MEDIAN_MAX, rest
 
 
 def test_paper_show_first_steps_at_rest_10_robots(epuck, monkeypatch):
