@@ -77,11 +77,21 @@ def test_camera_node_loops_a_recording(tmp_path):
         return CameraNode(node, RecordingSource(rec), width=64, height=48, loop=True)
 
     cam, got, _ = _collect(bus, endpoint, k, build, 0.9)
-    frames = [m.frame for m in got]
-    assert cam.loops >= 3 and frames[:12] == list(range(12))
-    np.testing.assert_allclose(np.diff([m.stamp for m in got]), 0.05, atol=1e-9)
-    first = got[0].image
-    assert np.array_equal(got[4].image, first) and np.array_equal(got[8].image, first)
+    frames = np.array([m.frame for m in got])
+    # in order; a frame missing is one the player dropped as late (a loaded machine: the
+    # player drops overdue frames as a live camera would, and counts them)
+    assert cam.loops >= 3 and frames[0] == 0 and np.all(np.diff(frames) >= 1)
+    assert int(frames[-1]) + 1 - frames.size <= cam.late, (frames, cam.late)
+    # stamps on the recording's 20 Hz clock, looping on: 0.05 s per frame index
+    np.testing.assert_allclose(
+        [m.stamp - got[0].stamp for m in got], 0.05 * (frames - frames[0]), atol=1e-9
+    )
+    # the loop repeats the recording's 4 images
+    by_index = {}
+    for m in got:
+        ref = by_index.setdefault(m.frame % 4, m.image)
+        assert np.array_equal(m.image, ref), m.frame
+    assert len(by_index) >= 3
 
 
 def test_camera_node_live_source_stamps_and_sizes(tmp_path):
