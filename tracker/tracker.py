@@ -26,6 +26,7 @@ from tracker.hotspots import HotSpotConfig, HotSpots
 from tracker.ledcode import validate_codebook
 from tracker.stages import StageClock
 from tracker.tracks import TrackConfig, TrackManager, wrap_angle
+from tracker.unidentified import UnidentifiedConfig, UnidentifiedRobots
 
 log = logging.getLogger(__name__)
 
@@ -59,12 +60,14 @@ class TrackedPoses:
     Rows: every fleet robot that has been locked at least once (fleet order), then the tracks
     still decoding their ID (``ids`` -1, ``valid`` True).
 
-    ``anonymous`` (a, 3) float64 [x, y, theta]: robot-shaped detections of *this frame* without a
-    verified ID -- tracks still decoding, locked tracks whose ID is in doubt, and R/F pairs
-    (36 mm apart) that no track took and that are not on learned hot spots (one per robot: pairs
-    within a robot radius of a track or of each other are merged). theta is the heading when
-    the C LED told front from back, else the R/F axis (front/back unknown). The glue publishes
-    them as obstacles so that a robot just put down is avoided before its ID is known."""
+    ``anonymous`` (a, 3) float64 [x, y, theta]: robots without a verified ID. First the
+    robot-shaped detections of *this frame* -- tracks still decoding, locked tracks whose ID is
+    in doubt, and R/F pairs (36 mm apart) that no track took and that are not on learned hot
+    spots (one per robot: pairs within a robot radius of a track or of each other are merged);
+    then the earlier ones not detected now whose LEDs are still there (``tracker.unidentified``:
+    at their last detected pose). theta is the heading when the C LED told front from back,
+    else the R/F axis (front/back unknown). The glue publishes them as obstacles so that a
+    robot just put down is avoided before its ID is known."""
 
     frame: int
     stamp: float
@@ -115,6 +118,7 @@ class Tracker:
         tracks: TrackConfig | None = None,
         decoder: DecoderConfig | None = None,
         hot_spots: HotSpotConfig | None = None,
+        unidentified: UnidentifiedConfig | None = None,
     ) -> None:
         if len(codes) != len(ids) or len(ids) == 0:
             raise ValueError(f"need one code per id, got {len(codes)} codes, {len(ids)} ids")
@@ -127,6 +131,7 @@ class Tracker:
         self.detect = BlobDetector(self.detector)
         self.tracks = TrackManager(tracks)
         self.hot_spots = HotSpots(hot_spots)
+        self.unidentified = UnidentifiedRobots(unidentified)
         self.decoder = CodeDecoder(
             list(codes),
             bit_period,
@@ -233,6 +238,8 @@ class Tracker:
                 for c in (pairs.c_a, pairs.c_b):
                     robot_end[c[(c >= 0) & ~pairs.hot_end]] = True
             robot_end |= self._near_lost_robots(xy)
+            # and the LEDs of an unidentified robot remembered there (tracker.unidentified)
+            robot_end |= self.unidentified.near(xy, LOST_ROBOT_REACH)
             self.hot_spots.update(stamp, xy, ~used, robot_end, self._arena_cov(blobs, ~used))
             if st is not None:
                 st.lap("hot_spots")
@@ -244,7 +251,12 @@ class Tracker:
         self.counters.swaps_repaired = self.decoder.repairs
         if st is not None:
             st.lap("decode")
-        out = self._report(index, stamp, self._anonymous(used) if image is not None else None)
+        anonymous = None
+        if image is not None:
+            anonymous = self.unidentified.update(
+                stamp, self._anonymous(used), xy[~hot], self._identified_now()
+            )
+        out = self._report(index, stamp, anonymous)
         if st is not None:
             st.lap("report")
         return out
@@ -265,6 +277,14 @@ class Tracker:
         at = self.last_pose[lost, :2]  # (l, 2) m
         d = np.linalg.norm(xy[:, None, :] - at[None, :, :], axis=2)
         return d.min(axis=1) < LOST_ROBOT_REACH
+
+    def _identified_now(self) -> np.ndarray:
+        """(k, 2) m: positions of the robots detected in this frame on a track whose ID is
+        locked and verified."""
+        tr = self.tracks
+        seen = tr.seen[: tr.capacity] & tr.alive
+        pub = self.decoder.published()[: tr.capacity]
+        return tr.pos[seen & pub]
 
     def _anonymous(self, used: np.ndarray) -> np.ndarray:
         """(a, 3) robot-shaped detections of this frame without a verified ID (TrackedPoses)."""

@@ -1,0 +1,114 @@
+"""Unidentified robots are remembered where they were seen (tracker.unidentified), and a robot
+standing still beside a reflection stays an obstacle (campaign episode 169)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simrobots.camera import LED_BODY, LED_F, LED_R, SimCamera, led_positions
+from simrobots.camera_effects import realistic
+from swarmstage.config import load_arena
+from tracker.camera_model import CameraModel
+from tracker.ledcode import codes_as_arrays, generate_codebook
+from tracker.tracker import Tracker
+from tracker.unidentified import UnidentifiedConfig, UnidentifiedRobots
+
+FPS = 30.0
+BIT = 1.0 / 15.0
+NONE = np.zeros((0, 2))
+
+
+def test_a_detection_is_remembered_while_its_leds_are_there():
+    mem = UnidentifiedRobots(UnidentifiedConfig(hold=1.0))
+    det = np.array([[0.2, 0.1, 0.5]])
+    leds = np.array([[0.19, 0.1], [0.21, 0.1]])  # its LEDs, within reach of its centre
+    out = mem.update(0.0, det, leds, NONE)
+    np.testing.assert_array_equal(out, det)
+    for k in range(1, 60):  # 2 s without a detection, the LEDs still lit: remembered
+        out = mem.update(k / FPS, np.zeros((0, 3)), leds, NONE)
+        np.testing.assert_array_equal(out, det)
+    assert mem.remembered == 59
+    # the robot picked up: no blob within reach; kept for `hold`, then forgotten
+    far = np.array([[0.5, 0.5]])
+    t_gone = 60 / FPS
+    kept = [len(mem.update(t_gone + k / FPS, np.zeros((0, 3)), far, NONE)) for k in range(40)]
+    # the last lit frame was at 59/30 s: kept up to 1.0 s after it (k = 29 is that boundary)
+    assert kept[:29] == [1] * 29 and kept[30:] == [0] * 10
+
+
+def test_a_memory_ends_when_an_identified_robot_is_seen_on_it_or_a_new_detection_replaces_it():
+    mem = UnidentifiedRobots()
+    mem.update(0.0, np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0]]), NONE, NONE)
+    leds = np.array([[0.0, 0.01], [0.3, 0.01]])
+    # robot at 0.3 identified (seen 2 cm off the memory): that memory is explained and goes
+    out = mem.update(0.1, np.zeros((0, 3)), leds, np.array([[0.32, 0.0]]))
+    np.testing.assert_array_equal(out, [[0.0, 0.0, 0.0]])
+    # a new detection 3 cm away is the same robot, moved: it replaces the memory
+    out = mem.update(0.2, np.array([[0.03, 0.0, 1.0]]), leds, NONE)
+    np.testing.assert_array_equal(out, [[0.03, 0.0, 1.0]])
+    # one 6 cm from it is another robot: both
+    out = mem.update(0.3, np.array([[0.09, 0.0, 2.0]]), leds, NONE)
+    np.testing.assert_allclose(out, [[0.09, 0.0, 2.0], [0.03, 0.0, 1.0]])
+
+
+def test_config_is_validated():
+    with pytest.raises(ValueError, match="hold"):
+        UnidentifiedConfig(hold=0.0)
+    with pytest.raises(ValueError, match="max_memories"):
+        UnidentifiedConfig(max_memories=0)
+
+
+def _robot_beside_hot_spot(model: CameraModel, cam: SimCamera, gap: float) -> np.ndarray:
+    """A pose whose F LED lies ``gap`` m beyond the first LED-like hot spot of ``cam`` (along
+    the robot's heading), the robot itself on the far side."""
+    uv = cam._realistic.hot_spot_centres[:1]
+    spot = cam.render_model.pixels_to_arena(uv)[0]
+    theta = 0.7
+    heading = np.array([np.cos(theta), np.sin(theta)])
+    f_leds = spot - gap * heading  # F this far from the spot, towards the robot
+    c, s = np.cos(theta), np.sin(theta)
+    bx, by = LED_BODY[LED_F]
+    centre = f_leds - np.array([c * bx - s * by, s * bx + c * by])
+    return np.array([centre[0], centre[1], theta])
+
+
+def test_a_robot_standing_still_beside_a_reflection_stays_an_obstacle():
+    """Campaign episode 169: a robot stood from the start with its F LED 8 mm from a static
+    reflection. F and the reflection merge into one blob in most frames, so its R/F pair is
+    found only now and then and its ID is never read. It must be an obstacle (anonymous) in
+    every frame from its first detection on, and its R and C LEDs must never be learned as
+    hot spots (then it was invisible: its neighbour drove into it)."""
+    arena = load_arena()
+    model = CameraModel(arena.camera)
+    n = 2
+    codes = generate_codebook(n)
+    cam = SimCamera(model, codes_as_arrays(codes), BIT, seed=3, profile=realistic())
+    pose = _robot_beside_hot_spot(model, cam, 0.0085)
+    poses = np.array([pose, [np.nan] * 3])
+    trk = Tracker(model, codes, [1, 2], BIT, fps=FPS, exposure=0.008)
+    leds = led_positions(pose[None])[0]  # R, F, C
+    first = None
+    frames = anonymous = 0
+    for k in range(int(6 * FPS)):  # 6 s: three times the hot spots' learn_time
+        frame = cam.capture(poses, k / FPS, k)
+        if frame is None:
+            continue
+        out = trk.process(frame)
+        d = np.linalg.norm(out.anonymous[:, :2] - pose[:2], axis=1) if len(out.anonymous) else []
+        seen = len(d) > 0 and min(d) < 0.01
+        if first is None and seen:
+            first = k
+        if first is not None:
+            frames += 1
+            anonymous += int(seen)
+    spots = trk.hot_spots.spots
+    near_rc = (
+        np.linalg.norm(spots[:, None] - leds[[LED_R, 2]][None], axis=2).min() if len(spots) else 1.0
+    )
+    print(f"\nfirst anonymous at frame {first}; anonymous in {anonymous} of {frames} frames after; "
+          f"nearest learned hot spot to R or C: {near_rc * 1000:.1f} mm; "
+          f"remembered memory-frames {getattr(trk, 'unidentified', None)}")  # fmt: skip
+    assert first is not None and first < 30
+    assert anonymous == frames and frames > 150
+    assert near_rc > 0.005
