@@ -64,6 +64,7 @@ class HotSpots:
         self.last = np.zeros(0)  # s: last seen
         self.frames = np.zeros(0, dtype=np.int64)  # frames seen in this streak
         self.learned = np.zeros(0, dtype=bool)
+        self.blinked = np.zeros(0)  # s: last time it came back after a frame without it
         self._frame_times: list[float] = []  # recent frame stamps (presence denominators)
         self._zone_key: tuple[bytes, bytes] | None = None
         self._zone_cells = np.zeros(0, dtype=np.int64)
@@ -145,6 +146,14 @@ class HotSpots:
         self._raster_origin = lo
         self._raster_size = (w, h)
 
+    def blinking(self, xy: np.ndarray, t: float, within: float) -> np.ndarray:
+        """(m,) bool: blobs at ``xy`` (m, 2) m on a candidate spot that came back after a frame
+        without it at most ``within`` s before ``t`` (s): a blinking LED, not a reflection."""
+        if xy.shape[0] == 0 or self.xy.shape[0] == 0:
+            return np.zeros(xy.shape[0], dtype=bool)
+        j = nearest_within(self.xy, np.ascontiguousarray(xy, dtype=np.float64), self.cfg.radius)
+        return (j >= 0) & (self.blinked[np.maximum(j, 0)] >= t - within)
+
     def match(self, xy: np.ndarray) -> np.ndarray:
         """(m,) bool: blobs at ``xy`` (m, 2) inside a learned hot spot's zone."""
         return self.in_zone(xy)
@@ -173,6 +182,7 @@ class HotSpots:
         if used.any() and self.xy.shape[0]:
             ju = nearest_within(self.xy, np.ascontiguousarray(xy[used]), cfg.radius)
             ju = ju[ju >= 0]
+            self.last[ju] = t  # the light was there (a steady LED does not blink)
             ju = ju[~self.learned[ju]]
             self.first[ju] = t
             self.frames[ju] = 0  # counted again below if a stray also lands on it
@@ -198,6 +208,10 @@ class HotSpots:
             self.xy[mu] += 0.1 * (pts[ms] - self.xy[mu])
             self.cov[mu] += 0.1 * (pcov[ms] - self.cov[mu])
             self.frames[uniq] += 1
+            # back after at least one frame without it (an LED's code blinks, a reflection
+            # does not): kept through restarts, read by blinking()
+            prev = self._frame_times[-2] if len(self._frame_times) > 1 else -np.inf
+            self.blinked[uniq[self.last[uniq] < prev]] = t
             self.last[uniq] = t
             restart = uniq[reset[src]]
             zones_changed |= bool(self.learned[restart].any())
@@ -213,6 +227,7 @@ class HotSpots:
             self.last = np.concatenate([self.last, np.full(m, t)])
             self.frames = np.concatenate([self.frames, np.ones(m, dtype=np.int64)])
             self.learned = np.concatenate([self.learned, np.zeros(m, dtype=bool)])
+            self.blinked = np.concatenate([self.blinked, np.full(m, -np.inf)])
         # learn the steady ones, forget the gone ones
         span = t - self.first
         times = np.asarray(self._frame_times)
@@ -225,7 +240,7 @@ class HotSpots:
             keep &= self.last >= np.sort(self.last)[-cfg.max_spots]
         if not keep.all():
             zones_changed |= bool((self.learned & ~keep).any())
-            for name in ("xy", "cov", "first", "last", "frames", "learned"):
+            for name in ("xy", "cov", "first", "last", "frames", "learned", "blinked"):
                 setattr(self, name, getattr(self, name)[keep])
         if zones_changed:  # learned spots stay put: their zones are unchanged otherwise
             self._zones()

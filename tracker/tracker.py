@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from tracker.camera_model import CameraModel, UndistortTable
 from tracker.decode import CodeDecoder, DecoderConfig
@@ -34,6 +35,9 @@ log = logging.getLogger(__name__)
 # m: a lost robot's LEDs lie within this of its last pose: the LEDs' offsets from the centre
 # (up to ~25 mm) plus how far the track coasted on past where the robot stopped (45 mm seen)
 LOST_ROBOT_REACH = 0.08
+# s: a C LED came back after a frame without it at most this long ago (every codeword lights and
+# darkens C within a period; a 16-bit code at 15 bit/s is 1.07 s)
+C_BLINK_WITHIN = 2.0
 
 
 @dataclass(frozen=True)
@@ -253,8 +257,10 @@ class Tracker:
             st.lap("decode")
         anonymous = None
         if image is not None:
+            found = self._anonymous(used)
+            found = np.concatenate([found, self._r_and_c(stamp, xy, used | hot, found)])
             anonymous = self.unidentified.update(
-                stamp, self._anonymous(used), xy[~hot], self._identified_now()
+                stamp, found, xy[~(hot | used)], self._identified_now()
             )
         out = self._report(index, stamp, anonymous)
         if st is not None:
@@ -277,6 +283,48 @@ class Tracker:
         at = self.last_pose[lost, :2]  # (l, 2) m
         d = np.linalg.norm(xy[:, None, :] - at[None, :, :], axis=2)
         return d.min(axis=1) < LOST_ROBOT_REACH
+
+    def _r_and_c(
+        self, stamp: float, xy: np.ndarray, taken: np.ndarray, found: np.ndarray
+    ) -> np.ndarray:
+        """(a, 3) robots seen only by their R and C LEDs: two blobs no track took, off the hot
+        spots, ``c_offset`` apart (+- ``c_tolerance``), one of them blinking (tracker.hotspots:
+        C's code; a reflection is steady). F is missing -- merged with a reflection, or
+        occluded -- so no R/F pair is found: a robot standing still from the start with F on a
+        reflection was otherwise never seen at all (tests/tracker/test_unidentified.py). The
+        blinking blob is C: the robot's centre is ``led_spacing / 2`` from R along R->F, which
+        is C->R turned by -90 degrees; both readings when both blink. Leaves out those within
+        ``birth_clearance`` of ``found`` (a, 3) or of a track seen now."""
+        cfg = self.tracks.cfg
+        free = np.flatnonzero(~taken)
+        if free.size < 2:
+            return np.zeros((0, 3))
+        pts = xy[free]
+        pairs = cKDTree(pts).query_pairs(cfg.c_offset + cfg.c_tolerance, output_type="ndarray")
+        if pairs.shape[0] == 0:
+            return np.zeros((0, 3))
+        d = np.linalg.norm(pts[pairs[:, 0]] - pts[pairs[:, 1]], axis=1)
+        pairs = pairs[np.abs(d - cfg.c_offset) <= cfg.c_tolerance]
+        if pairs.shape[0] == 0:
+            return np.zeros((0, 3))
+        blink = self.hot_spots.blinking(pts, stamp, C_BLINK_WITHIN)
+        # (R, C) readings: C is a blinking end
+        rc = np.concatenate([pairs[blink[pairs[:, 1]]], pairs[blink[pairs[:, 0]]][:, ::-1]])
+        if rc.shape[0] == 0:
+            return np.zeros((0, 3))
+        r, c = pts[rc[:, 0]], pts[rc[:, 1]]
+        dc = (c - r) / np.linalg.norm(c - r, axis=1, keepdims=True)
+        ahead = np.column_stack([dc[:, 1], -dc[:, 0]])  # R -> F
+        centre = r + 0.5 * cfg.led_spacing * ahead
+        theta = np.arctan2(ahead[:, 1], ahead[:, 0])
+        tr = self.tracks
+        others = [found[:, :2], tr.pos[tr.seen[: tr.capacity] & tr.alive]]
+        others = np.concatenate(others)
+        if others.shape[0]:
+            near = np.linalg.norm(centre[:, None] - others[None], axis=2).min(axis=1)
+            keep = near >= cfg.birth_clearance
+            centre, theta = centre[keep], theta[keep]
+        return np.column_stack([centre, theta])
 
     def _identified_now(self) -> np.ndarray:
         """(k, 2) m: positions of the robots detected in this frame on a track whose ID is

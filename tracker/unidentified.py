@@ -7,9 +7,14 @@ its F LED 8 mm from a static hot spot; the pair was found in about one frame in 
 was never read, and the robot existed for the planner only in those frames -- a neighbour
 drove into it). So a detection is *remembered*: it stays an obstacle at the pose where it was
 last seen while its LEDs are still there, that is while some blob not on a learned hot spot lies
-within ``reach`` of it, and for ``hold`` seconds after the last such blob (a robot picked up
-takes its LEDs with it). A memory ends early when an identified robot is seen on it (the
-detection was that robot, now known) and is replaced by a new detection within ``merge`` of it.
+within ``reach`` of it that no track took (a track's blobs are its robot's, and a tracked robot
+still undecoded is a detection of its own), and for ``hold`` seconds after the last such blob
+(a robot picked up takes its LEDs with it). A memory ends early when an identified robot is
+detected within ``explained`` of it (the detection was that robot, now known), and is replaced
+by a new detection within ``merge`` of it.
+
+A robot seen by R and C alone (F merged with a reflection: no R/F pair at all) is found by the
+tracker as an R-C pair of blobs, C blinking (``Tracker._r_and_c``), and remembered the same way.
 
 The tracker also keeps the hot-spot learner off a remembered robot's LEDs (as it does for a
 robot off its track): a robot standing still is never learned as reflections.
@@ -31,7 +36,9 @@ class UnidentifiedConfig:
     reach: float = 0.03  # its LEDs lie within this of its centre (<= 25 mm, and the error)
     hold: float = 1.0  # kept this long after the last blob within reach
     merge: float = 0.05  # a detection this close to a memory is the same robot
-    explained: float = 0.0375  # an identified robot seen this close to it is that robot
+    # an identified robot detected this close to it is that robot: closer than a robot's
+    # diameter (0.09 m for an e-puck) no other robot fits
+    explained: float = 0.06
     max_memories: int = 1024  # the oldest are dropped beyond this
 
     def __post_init__(self) -> None:
@@ -70,7 +77,8 @@ class UnidentifiedRobots:
     ) -> np.ndarray:
         """One frame at ``stamp`` s. ``detections`` (a, 3) this frame's robot-shaped
         detections without an ID, ``blobs`` (m, 2) m this frame's blobs not on learned hot
-        spots, ``identified`` (k, 2) m positions of identified robots detected in this frame.
+        spots that no track took, ``identified`` (k, 2) m positions of identified robots
+        detected in this frame.
         Returns (a + r, 3): the detections, then the remembered robots not detected now."""
         cfg = self.cfg
         keep = np.ones(len(self), dtype=bool)

@@ -201,3 +201,20 @@ def test_a_robot_standing_still_unidentified_longer_than_learn_time_is_still_fou
     spots = trk.hot_spots.spots
     if len(spots):
         assert np.linalg.norm(spots[:, None] - leds[None], axis=2).min() > 0.03
+
+
+def test_blinking_tells_a_coded_led_from_a_steady_light():
+    """A blob back after a frame without it blinks (C's code); a steady one does not, also
+    when a track takes it in some frames (it was there: R and F of a robot tracked now and
+    then are steady)."""
+    hs = HotSpots()
+    c_led, r_led, spot = np.array([0.1, 0.1]), np.array([0.2, 0.1]), np.array([0.3, 0.1])
+    for k in range(60):
+        t = k * DT
+        xy = np.array([r_led, spot] + ([c_led] if k % 5 else []))
+        stray = np.array([k % 10 != 0, True] + ([True] if k % 5 else []))  # a track took R
+        hs.update(t, xy, stray, np.zeros(len(xy), bool))
+    assert hs.blinking(np.array([c_led, r_led, spot]), 59 * DT, 2.0).tolist() == [
+        True, False, False,
+    ]  # fmt: skip
+    assert hs.blinking(np.array([c_led]), 59 * DT + 3.0, 2.0).tolist() == [False]  # too long ago

@@ -41,8 +41,9 @@ def test_a_memory_ends_when_an_identified_robot_is_seen_on_it_or_a_new_detection
     mem = UnidentifiedRobots()
     mem.update(0.0, np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0]]), NONE, NONE)
     leds = np.array([[0.0, 0.01], [0.3, 0.01]])
-    # robot at 0.3 identified (seen 2 cm off the memory): that memory is explained and goes
-    out = mem.update(0.1, np.zeros((0, 3)), leds, np.array([[0.32, 0.0]]))
+    # an identified robot seen 7 cm off the memory at 0.0: another robot (no two robots 9 cm
+    # across are closer); robot at 0.3 identified 5 cm off its memory: that robot, explained
+    out = mem.update(0.1, np.zeros((0, 3)), leds, np.array([[0.07, 0.0], [0.35, 0.0]]))
     np.testing.assert_array_equal(out, [[0.0, 0.0, 0.0]])
     # a new detection 3 cm away is the same robot, moved: it replaces the memory
     out = mem.update(0.2, np.array([[0.03, 0.0, 1.0]]), leds, NONE)
@@ -73,42 +74,55 @@ def _robot_beside_hot_spot(model: CameraModel, cam: SimCamera, gap: float) -> np
     return np.array([centre[0], centre[1], theta])
 
 
-def test_a_robot_standing_still_beside_a_reflection_stays_an_obstacle():
+@pytest.mark.parametrize(
+    "gap, case",
+    [(0.007, "F merged: no R/F pair"), (0.0085, "pair now and then"), (0.010, "identified")],
+)
+def test_a_robot_standing_still_beside_a_reflection_stays_an_obstacle(gap, case):
     """Campaign episode 169: a robot stood from the start with its F LED 8 mm from a static
     reflection. F and the reflection merge into one blob in most frames, so its R/F pair is
-    found only now and then and its ID is never read. It must be an obstacle (anonymous) in
-    every frame from its first detection on, and its R and C LEDs must never be learned as
-    hot spots (then it was invisible: its neighbour drove into it)."""
+    found only now and then and its ID was never read; after 2 s its R and C were learned as
+    hot spots and it was invisible (its neighbour drove into it). Here its F LED is ``gap``
+    from an LED-like reflection: at 7 mm F never separates (seen by R and C alone), at 8.5 mm
+    its pair is found in about a third of the frames, at 10 mm it is identified. In every frame
+    after 1 s it must be an obstacle (anonymous within 1 cm) or identified (a locked, valid row
+    within 1 cm), never both, never an anonymous row 1-9 cm off it (a
+    phantom beside it, or the robot at a wrong pose), and its
+    R and C never learned as hot spots."""
     arena = load_arena()
     model = CameraModel(arena.camera)
-    n = 2
-    codes = generate_codebook(n)
+    codes = generate_codebook(2)
     cam = SimCamera(model, codes_as_arrays(codes), BIT, seed=3, profile=realistic())
-    pose = _robot_beside_hot_spot(model, cam, 0.0085)
+    pose = _robot_beside_hot_spot(model, cam, gap)
     poses = np.array([pose, [np.nan] * 3])
     trk = Tracker(model, codes, [1, 2], BIT, fps=FPS, exposure=0.008)
     leds = led_positions(pose[None])[0]  # R, F, C
-    first = None
-    frames = anonymous = 0
+    frames = anonymous = identified = phantom = 0
     for k in range(int(6 * FPS)):  # 6 s: three times the hot spots' learn_time
         frame = cam.capture(poses, k / FPS, k)
         if frame is None:
             continue
         out = trk.process(frame)
-        d = np.linalg.norm(out.anonymous[:, :2] - pose[:2], axis=1) if len(out.anonymous) else []
-        seen = len(d) > 0 and min(d) < 0.01
-        if first is None and seen:
-            first = k
-        if first is not None:
+        an = out.anonymous
+        d = np.linalg.norm(an[:, :2] - pose[:2], axis=1) if len(an) else np.ones(1)
+        rows = out.locked & out.valid  # detected now or coasting (an obstacle for the planner)
+        known = (
+            bool(rows.any()) and np.linalg.norm(out.poses[rows, :2] - pose[:2], axis=1).min() < 0.01
+        )
+        if k >= FPS:
             frames += 1
-            anonymous += int(seen)
+            anonymous += int(d.min() < 0.01)
+            identified += int(known)
+            # a row beside it that is not it: a phantom, or the robot at a wrong pose
+            phantom += int(((d >= 0.01) & (d < 0.09)).any() or (known and d.min() < 0.09))
     spots = trk.hot_spots.spots
-    near_rc = (
-        np.linalg.norm(spots[:, None] - leds[[LED_R, 2]][None], axis=2).min() if len(spots) else 1.0
-    )
-    print(f"\nfirst anonymous at frame {first}; anonymous in {anonymous} of {frames} frames after; "
-          f"nearest learned hot spot to R or C: {near_rc * 1000:.1f} mm; "
-          f"remembered memory-frames {getattr(trk, 'unidentified', None)}")  # fmt: skip
-    assert first is not None and first < 30
-    assert anonymous == frames and frames > 150
+    rc = leds[[LED_R, 2]]
+    near_rc = np.linalg.norm(spots[:, None] - rc[None], axis=2).min() if len(spots) else 1.0
+    print(f"\n{case}: of {frames} frames after 1 s, anonymous {anonymous}, identified "
+          f"{identified}, phantom {phantom}; nearest learned hot spot to R or C "
+          f"{near_rc * 1000:.1f} mm")  # fmt: skip
+    assert frames > 140 and phantom == 0
+    assert anonymous + identified >= frames  # every frame, one or the other
     assert near_rc > 0.005
+    if case == "identified":
+        assert identified >= 0.9 * frames
