@@ -168,24 +168,18 @@ class HotSpots:
     ) -> None:
         """One frame at ``t`` (s): ``xy`` (m, 2) blobs, ``stray`` (m,) bool those no track used,
         ``robot_end`` (m,) bool those at the end of an R/F pair with a C LED beside it, ``cov``
-        (m, 3) [xx, yy, xy] the blobs' extents in m^2 (only the strays' are read).
-
-        A blob a track used (not stray) is a robot's LED: a candidate it lands on restarts its
-        count (learned spots stay learned: a robot driving over a reflection). Without this a
-        robot standing still whose pair a track takes only now and then (an LED merged with a
-        reflection) was counted in the frames it was a stray and learned after ``learn_time``."""
+        (m, 3) [xx, yy, xy] the blobs' extents in m^2 (only the strays' are read). A blob a
+        track used (not stray) on a candidate keeps it lit (``blinking``) but is not counted: a
+        robot driving over a reflection does not restart its learning."""
         cfg = self.cfg
         self._frame_times.append(t)
         while self._frame_times and self._frame_times[0] < t - cfg.learn_time - 1.0:
             self._frame_times.pop(0)
         used = ~stray
         if used.any() and self.xy.shape[0]:
+            # the light was there: a steady LED a track takes now and then does not blink
             ju = nearest_within(self.xy, np.ascontiguousarray(xy[used]), cfg.radius)
-            ju = ju[ju >= 0]
-            self.last[ju] = t  # the light was there (a steady LED does not blink)
-            ju = ju[~self.learned[ju]]
-            self.first[ju] = t
-            self.frames[ju] = 0  # counted again below if a stray also lands on it
+            self.last[ju[ju >= 0]] = t
         pts = xy[stray]
         pcov = np.zeros((pts.shape[0], 3)) if cov is None else cov[stray]
         reset = robot_end[stray]

@@ -35,6 +35,8 @@ log = logging.getLogger(__name__)
 # m: a lost robot's LEDs lie within this of its last pose: the LEDs' offsets from the centre
 # (up to ~25 mm) plus how far the track coasted on past where the robot stopped (45 mm seen)
 LOST_ROBOT_REACH = 0.08
+# m: a remembered unidentified robot's LEDs lie within this of where it was detected
+UNIDENTIFIED_REACH = 0.04
 # s: a C LED came back after a frame without it at most this long ago (every codeword lights and
 # darkens C within a period; a 16-bit code at 15 bit/s is 1.07 s)
 C_BLINK_WITHIN = 2.0
@@ -242,8 +244,9 @@ class Tracker:
                 for c in (pairs.c_a, pairs.c_b):
                     robot_end[c[(c >= 0) & ~pairs.hot_end]] = True
             robot_end |= self._near_lost_robots(xy)
-            # and the LEDs of an unidentified robot remembered there (tracker.unidentified)
-            robot_end |= self.unidentified.near(xy, LOST_ROBOT_REACH)
+            # and the LEDs of an unidentified robot remembered there (tracker.unidentified;
+            # it stands still: its LEDs are within ~25 mm of where it was detected)
+            robot_end |= self.unidentified.near(xy, UNIDENTIFIED_REACH)
             self.hot_spots.update(stamp, xy, ~used, robot_end, self._arena_cov(blobs, ~used))
             if st is not None:
                 st.lap("hot_spots")

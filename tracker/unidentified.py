@@ -16,8 +16,8 @@ by a new detection within ``merge`` of it.
 A robot seen by R and C alone (F merged with a reflection: no R/F pair at all) is found by the
 tracker as an R-C pair of blobs, C blinking (``Tracker._r_and_c``), and remembered the same way.
 
-The tracker also keeps the hot-spot learner off a remembered robot's LEDs (as it does for a
-robot off its track): a robot standing still is never learned as reflections.
+The tracker also keeps the hot-spot learner off the LEDs of a robot remembered and not detected
+(as it does for a robot off its track): a robot standing still is never learned as reflections.
 
 Positions in arena metres, times in seconds; arrays vectorised over memories and blobs.
 """
@@ -57,15 +57,23 @@ class UnidentifiedRobots:
         self.detected = np.zeros(0)  # (r,) s: stamp of its last detection
         self.lit = np.zeros(0)  # (r,) s: stamp of the last frame with a blob within reach
         self.remembered = 0  # memory-frames reported without a detection, in all
+        self.stamp = -np.inf  # s: the last frame's
 
     def __len__(self) -> int:
         return int(self.poses.shape[0])
 
     def near(self, xy: np.ndarray, reach: float) -> np.ndarray:
-        """(m,) bool: points ``xy`` (m, 2) m within ``reach`` m of a remembered robot."""
+        """(m,) bool: points ``xy`` (m, 2) m within ``reach`` m of a robot that was remembered,
+        not detected, in the last frame (a detected one's LEDs are its track's or its pair's,
+        which the hot-spot learner already leaves alone; protecting those too kept a reflection
+        beside a robot's path from being learned while the robot, its ID in doubt because of
+        that reflection, was a detection: a loop)."""
         if len(self) == 0 or xy.shape[0] == 0:
             return np.zeros(xy.shape[0], dtype=bool)
-        d = np.linalg.norm(xy[:, None, :] - self.poses[None, :, :2], axis=2)
+        at = self.poses[self.detected < self.stamp, :2]
+        if at.shape[0] == 0:
+            return np.zeros(xy.shape[0], dtype=bool)
+        d = np.linalg.norm(xy[:, None, :] - at[None, :, :], axis=2)
         return d.min(axis=1) < reach
 
     def update(
@@ -81,6 +89,7 @@ class UnidentifiedRobots:
         detected in this frame.
         Returns (a + r, 3): the detections, then the remembered robots not detected now."""
         cfg = self.cfg
+        self.stamp = stamp
         keep = np.ones(len(self), dtype=bool)
         if len(self) and detections.shape[0]:
             d = np.linalg.norm(self.poses[:, None, :2] - detections[None, :, :2], axis=2)

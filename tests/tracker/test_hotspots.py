@@ -52,27 +52,6 @@ def test_a_robot_standing_still_is_never_learned():
     assert len(hs.spots) == 1  # only the C position (lit most of the time, never an R/F end)
 
 
-def test_a_blob_a_track_used_restarts_the_candidate_under_it():
-    """A robot standing still whose R/F pair a track takes only now and then (an LED merged with
-    a reflection): its LEDs are strays in the other frames. A frame in which a track used the
-    blob restarts the count there; otherwise the blob, a stray in 59 of 60 frames, is learned
-    at learn_time (2 s) like a reflection. A learned spot stays learned when a robot's LED
-    lands on it (a robot driving over a reflection)."""
-    led = np.array([[0.1, 0.1]])
-    for restart in (False, True):
-        hs = HotSpots()
-        for k in range(75):  # 2.5 s
-            used = restart and k % 30 == 29  # a track took it once a second
-            hs.update(k * DT, led, np.array([not used]), np.zeros(1, bool))
-        assert len(hs.spots) == (0 if restart else 1)
-    hs = HotSpots()
-    for k in range(75):
-        hs.update(k * DT, led, np.ones(1, bool), np.zeros(1, bool))
-    assert len(hs.spots) == 1
-    hs.update(75 * DT, led, np.zeros(1, bool), np.zeros(1, bool))
-    assert len(hs.spots) == 1
-
-
 def test_a_hot_spot_beside_a_robot_is_no_c_and_starts_no_track():
     cfg = TrackConfig()
     tm = TrackManager(cfg)
