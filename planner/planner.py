@@ -31,6 +31,7 @@ from planner.pathing import GoalPaths, Paths
 from planner.patterns import Pattern
 from planner.robot import RobotType
 from planner.showrun import CONVERGED_DISTANCE
+from planner.yielding import MakeWay
 
 # (goals at rest, stamp s) -> (positions (m, 2) m, velocities (m, 2) m/s) or None
 GoalMotion = Callable[[Goals, float], "tuple[np.ndarray, np.ndarray] | None"]
@@ -113,12 +114,20 @@ class Planner:
         self.stopped = False
         self._goals_for: tuple[int, ...] | None = None  # active set the goals were made for
         self.hold = GoalHold()  # robots at rest on their goals: v_pref = 0 (still yield)
+        # robots at rest step aside for a blocked neighbour (planner.yielding)
+        self.make_way = MakeWay(
+            radius=robot.radius,
+            eps_max=robot.max_tracking_error,
+            vp=robot.preferred_speed,
+            ka=robot.slowdown_distance,
+        )
         self.backward: np.ndarray | None = None  # (n,) bool: settling robots driving backwards
         self.failures = failures
         self._last_v: np.ndarray | None = None  # (n,) m/s commanded on the previous tick
         self._arena_half = arena_half
         self._paths = _paths_for(self.obstacles, robot, arena_half)
         self._goal_paths: tuple[Goals, GoalPaths] | None = None  # the table of self.goals
+        self._known = np.zeros(0, bool)  # (n,) robots with a pose this tick
 
     # ----------------------------------------------------------------------------- control
     def set_patterns(self, patterns: Sequence[Pattern]) -> None:
@@ -131,6 +140,7 @@ class Planner:
         self._goals_for = None
         self.stopped = False
         self.hold.reset()
+        self.make_way.reset()
 
     def set_obstacles(self, obstacles: ObstacleSet | Sequence[np.ndarray]) -> None:
         """New static obstacles (another show loaded): avoidance and paths from the next tick."""
@@ -152,6 +162,7 @@ class Planner:
         moving: MovingObstacles | tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         obstacles: ObstacleSet | Sequence[np.ndarray] | None = None,
         goal_motion: GoalMotion | None = None,
+        keep_clear: np.ndarray | None = None,
     ) -> Commands:
         """One control tick.
 
@@ -172,6 +183,11 @@ class Planner:
             goal_motion: for a dynamic step, (goals at rest, stamp) -> (positions (m, 2) m,
                 velocities (m, 2) m/s) of the goals now, or None (planner.showrun.ShowRunner.
                 goal_motion): assignment runs on the moved goals, their velocity is fed forward.
+            keep_clear: (k, 2) m, more places where an inactive robot may stand (the planner
+                node's coast paths of lost robots: between where each was last detected and its
+                coasted pose); goals made on this tick keep min_goal_spacing from them as from
+                the inactive robots' poses (a goal cleared only of the coasted pose lay 75 mm
+                from a lost robot's coast path and could never be reached).
         """
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         n = poses.shape[0]
@@ -192,12 +208,13 @@ class Planner:
         self.active = active
 
         positions = np.where(np.isfinite(poses[:, :2]), poses[:, :2], 0.0)
+        self._known = np.all(np.isfinite(poses[:, :2]), axis=1)
         goal_pos = np.full((n, 2), np.nan)
         goal_index = np.full(n, -1, dtype=np.int64)
         leds = np.zeros((n, 3, 3, 3), dtype=np.uint8)
         goal_vel: np.ndarray | None = None
         if self.patterns and not self.stopped and active.any():
-            self._ensure_goals(positions, active)
+            self._ensure_goals(positions, active, keep_clear)
             assert self.goals is not None
             act = np.flatnonzero(active)
             moved = None if goal_motion is None else goal_motion(self.goals, stamp)
@@ -247,8 +264,13 @@ class Planner:
         w = np.zeros(n)
         holonomic = np.zeros((n, 2))
         eps = np.zeros(n)
+        # robots that have arrived step aside for a blocked neighbour (planner.yielding)
+        aside, yielding = self.make_way.update(
+            positions, preferred, distance, goal_index, holding, drive
+        )
         # Commands.preferred keeps eq. 5; NH-ORCA gets it perturbed (symmetry breaking).
         perturbed = np.where(holding[:, None], 0.0, preferred)
+        perturbed = np.where(yielding[:, None], aside, perturbed)
         if self.v_pref_perturbation > 0.0:
             perturbed = perturb_preferred(
                 perturbed,
@@ -307,12 +329,30 @@ class Planner:
             self._goal_paths = (self.goals, self._paths.for_goals(self.goals.positions))
         return self._goal_paths[1]
 
-    def _ensure_goals(self, positions: np.ndarray, active: np.ndarray) -> None:
+    def _ensure_goals(
+        self, positions: np.ndarray, active: np.ndarray, keep_clear: np.ndarray | None = None
+    ) -> None:
+        """Goals for the active set (regenerated when it changes), clear of the inactive robots
+        and of ``keep_clear`` (k, 2) m. Between regenerations an inactive robot's pose can still
+        move (the tracker coasts a lost track on) and a coast path can grow: goals that come
+        closer than the spacing to any of them, by more than 1 mm, are pushed clear again."""
         key = tuple(np.flatnonzero(active).tolist())
+        # robots never seen have no pose (positions holds 0 for them): nothing to clear or draw
+        static = positions[~active & self._known]
+        clear = static[:, :2]
+        if keep_clear is not None:
+            clear = np.vstack([clear, np.asarray(keep_clear, np.float64).reshape(-1, 2)])
+        spacing = self.robot.min_goal_spacing
         if self.goals is not None and key == self._goals_for:
+            if clear.shape[0] and _closest(self.goals.positions, clear) < spacing - 1e-3:
+                self.goals = Goals(
+                    _clear_of(self.goals.positions, clear, spacing),
+                    self.goals.pattern,
+                    self.goals.colors,
+                    self.goals.spacing,
+                )
             return
         n_active = len(key)
-        static = positions[~active]
         inside = self._static_in_patterns(static)
         # Robots that died inside a pattern take part in drawing it: make goals for them too,
         # hand them the goals nearest to where they stand, and give the rest to the others.
@@ -328,9 +368,9 @@ class Planner:
             taken = assign_goals_partial(static[inside], goals.positions)
             keep = np.setdiff1d(np.arange(goals.positions.shape[0]), taken)
             goals = Goals(goals.positions[keep], goals.pattern[keep], goals.colors[keep])
-        if static.shape[0]:
+        if clear.shape[0]:
             goals = Goals(
-                _clear_of(goals.positions, static[:, :2], self.robot.min_goal_spacing),
+                _clear_of(goals.positions, clear, spacing),
                 goals.pattern,
                 goals.colors,
             )
@@ -384,6 +424,14 @@ def assign_goals_partial(robots: np.ndarray, goals: np.ndarray) -> np.ndarray:
     cost = ((robots[:, None, :] - goals[None, :, :]) ** 2).sum(axis=2)
     _, cols = linear_sum_assignment(cost)
     return cols
+
+
+def _closest(points: np.ndarray, others: np.ndarray) -> float:
+    """The smallest distance, m, between ``points`` (m, 2) and ``others`` (k, 2) (inf if empty)."""
+    if points.shape[0] == 0 or others.shape[0] == 0:
+        return float("inf")
+    delta = points[:, None, :] - others[None, :, :]
+    return float(np.sqrt((delta**2).sum(axis=2).min()))
 
 
 def _clear_of(goals: np.ndarray, obstacles: np.ndarray, clearance: float) -> np.ndarray:

@@ -248,9 +248,10 @@ class PlannerNode:
                 fresh &= seen
         return fresh
 
-    def coast_paths(self, fresh: np.ndarray):
+    def coast_paths(self, fresh: np.ndarray, among: np.ndarray | None = None):
         """Static disks (positions (k, 2) m, velocities (k, 2) zeros, radii (k,) m) along each
-        stale robot's coast path, from where it was last detected to its coasted pose, or None.
+        stale robot's coast path, from where it was last detected to its coasted pose, or None;
+        ``among`` (n,) bool: only these robots' paths (default every stale robot's).
 
         A track that lost its detections is coasted by the tracker at its last velocity, but a
         robot that is not fresh is commanded to stop, so it stands somewhere on that segment
@@ -260,6 +261,8 @@ class PlannerNode:
         drove into it)."""
         stale = ~fresh & self.ever_locked & np.isfinite(self.detected_at[:, 0])
         stale &= np.isfinite(self.poses[:, 0])
+        if among is not None:
+            stale &= among
         if not stale.any():
             return None
         start, end = self.detected_at[stale], self.poses[stale, :2]
@@ -350,12 +353,16 @@ class PlannerNode:
         fresh = self.fresh(stamp)
         self.held += int(np.count_nonzero(active & ~fresh))
         moving = self.moving_obstacles(stamp, fresh)
+        # a lost robot stands somewhere on its coast path: goals made now keep clear of all of
+        # it, not only of its coasted pose (docs/architecture.md section 13)
+        lost_path = self.coast_paths(fresh, among=~active)
         cmds = self.planner.step(
             self.poses,
             stamp,
             active=active,
             fresh=fresh,
             moving=moving,
+            keep_clear=None if lost_path is None else lost_path[0],
             goal_motion=self.runner.goal_motion,
         )
         step = self.runner.step if self.runner.state in ("moving", "holding") else NO_STEP
