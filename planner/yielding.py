@@ -76,7 +76,7 @@ class MakeWay:
     def reset(self) -> None:
         """Forget every robot's progress (a new step)."""
         self._goal = np.zeros(0, np.int64)
-        self._best = np.zeros(0)  # m, the closest each robot has come since its last progress
+        self._best = np.zeros(0)  # m, each robot's distance at its last progress
         self._stall = np.zeros(0, np.int64)  # ticks since the last progress
         self._asking = np.zeros(0, np.int64)  # ticks each robot has been blocked (0: not)
         self.blocked = np.zeros(0, bool)  # (n,) asking for way this tick
@@ -119,7 +119,7 @@ class MakeWay:
         # progress: the closest distance so far, and the ticks since it last improved
         same = move & (g == self._goal)
         fresh = ~same | (d < self._best - self.progress) | self.yielding | (d < SETTLE_DISTANCE)
-        self._best = np.where(fresh, np.where(move, d, np.inf), np.minimum(self._best, d))
+        self._best = np.where(fresh, np.where(move, d, np.inf), self._best)
         self._stall = np.where(fresh, 0, self._stall + 1)
         self._goal = np.where(move, g, -1)
         # blocked: latched from the stall until it is close, its goal changes or time is up
@@ -129,8 +129,8 @@ class MakeWay:
         start &= ~keep
         self.events += int(np.count_nonzero(start))
         self._asking = np.where(keep, self._asking + 1, np.where(start, 1, 0))
-        self._stall[start] = 0
         blocked = self._asking > 0
+        self._stall[blocked] = 0  # timed out, it must stall BLOCKED_TICKS again to ask again
         velocity = np.zeros((n, 2))
         yielding = np.zeros(n, bool)
         speed = np.hypot(pref[:, 0], pref[:, 1])
