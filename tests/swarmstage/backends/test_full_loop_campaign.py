@@ -221,6 +221,21 @@ def test_full_loop_campaign_realistic_camera_with_pickups(epuck, campaign, chunk
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("index", [27, 96, 158])
+def test_campaign_episodes_that_did_not_converge(epuck, index):
+    """The 200-episode campaign's episodes whose steps never converged (issue 9): 96, a robot
+    that must pass between two resting 0.21 m apart (they make way: planner.yielding); 27 and
+    158, a goal within the spacing of a lost robot's coast path or moved pose (goals are kept
+    clear of both). Each converges with zero contacts."""
+    episode = draw_episode(index, campaign=True)
+    result, perturbed_at = run_episode(epuck, episode)
+    assert failures_of(result, episode, perturbed_at) == []
+    assert all(t.time is not None and t.time <= 20.0 for t in result.transitions), [
+        (t.name, t.time) for t in result.transitions
+    ]
+
+
+@pytest.mark.slow
 def test_paper_show_full_loop_realistic_camera_ten_robots(epuck):
     """The paper's show through the realistic camera: zero contacts, every step converged."""
     from swarmstage.backends.sim import run_full
