@@ -116,7 +116,7 @@ class MakeWay:
         move = np.asarray(drive, bool).reshape(n) & (g >= 0) & np.isfinite(d)
         arrived = move & (np.asarray(holding, bool).reshape(n) | self.yielding)
 
-        # progress: the closest distance so far, and the ticks since it last improved
+        # progress: the distance at the last progress, and the ticks since then
         same = move & (g == self._goal)
         fresh = ~same | (d < self._best - self.progress) | self.yielding | (d < SETTLE_DISTANCE)
         self._best = np.where(fresh, np.where(move, d, np.inf), self._best)
