@@ -16,7 +16,10 @@ leaves of the sensor's range, above the bloom halo between two LEDs 15 mm apart)
   of cells, so the minimum over the neighbours is background) and a 3x3 mean; the level is
   interpolated bilinearly between the cells' centres to every pixel (rounded to a grey level).
   A :class:`BlobDetector` re-estimates it every ``background_every`` frames (the scene's light
-  changes slowly); :func:`detect_blobs` on every call.
+  changes slowly); :func:`detect_blobs` on every call. The cell means and the levels are those
+  OpenCV's ``resize`` gave (``INTER_AREA``; ``INTER_LINEAR`` in float32, rounded), grey level
+  for grey level, computed by compiled passes without OpenCV's full-size float32 map (3695 x
+  2956: ~10 ms against ~40 ms; :func:`estimate_background`, :class:`LevelMap`).
 - **Pixels**: one full-frame comparison with the level map (``cv2.compare``) and
   ``cv2.findNonZero``; everything after works on these sparse pixels only.
 - **Components**: 8-connected components of the sparse pixels: runs along the rows, joined to
@@ -37,7 +40,9 @@ Pixel convention (OpenCV, as ``tracker.camera_model``): pixel (row i, column j) 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cache
 
 import cv2
 import numpy as np
@@ -105,30 +110,263 @@ def _check_image(image: np.ndarray) -> None:
         )
 
 
+def _area_table(ssize: int, dsize: int) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's ``INTER_AREA`` weights shrinking ``ssize`` pixels to ``dsize`` cells (its
+    ``computeResizeAreaTab``): cell k covers source pixels [k s, (k + 1) s), s = ssize / dsize.
+    Per cell, ``idx`` (dsize, 4) int64: the partly covered pixel on the left, the first and
+    one past the last wholly covered pixel, the partly covered pixel on the right; ``frac``
+    (dsize, 3) float64: the left and right pixels' covered fractions (0: none; OpenCV drops a
+    fraction <= 1e-3) and the cell's width in pixels (the last cell may be cut short)."""
+    return _area_table_cached(int(ssize), int(dsize))
+
+
+@cache
+def _area_table_cached(ssize: int, dsize: int) -> tuple[np.ndarray, np.ndarray]:
+    scale = ssize / dsize
+    idx = np.zeros((dsize, 4), np.int64)
+    frac = np.zeros((dsize, 3))
+    for k in range(dsize):
+        f1 = k * scale
+        f2 = f1 + scale
+        width = min(scale, ssize - f1)
+        s2 = min(math.floor(f2), ssize - 1)
+        s1 = min(math.ceil(f1), s2)
+        lo = s1 - f1 if s1 - f1 > 1e-3 else 0.0
+        hi = min(f2 - s2, 1.0, width) if f2 - s2 > 1e-3 else 0.0
+        idx[k] = (max(s1 - 1, 0), s1, s2, s2)
+        frac[k] = (lo, hi, width)
+    idx.setflags(write=False)
+    frac.setflags(write=False)
+    return idx, frac
+
+
+@njit(cache=True, nogil=True)
+def _area_means(image, xi, xf, yi, yf, out):
+    """``out`` (dh, dw) uint8: the means of ``image`` (h, w) uint8 over the cells of the
+    tables ``xi``, ``xf`` (columns) and ``yi``, ``yf`` (rows) of :func:`_area_table`, rounded
+    to the nearest grey level (half to even) -- OpenCV's ``INTER_AREA`` shrink. The wholly
+    covered rows of a cell row are summed in integers (exact), its two partly covered rows
+    added with their fractions, then each cell's columns likewise; float64 throughout, so the
+    mean is within ~1e-12 of the exact weighted mean."""
+    h, w = image.shape
+    dh, dw = out.shape
+    colsum = np.empty(w, np.int32)
+    col = np.empty(w, np.float64)
+    for dy in range(dh):
+        for x in range(w):
+            colsum[x] = 0
+        for y in range(yi[dy, 1], yi[dy, 2]):
+            row = image[y]
+            for x in range(w):
+                colsum[x] += row[x]
+        for x in range(w):
+            col[x] = colsum[x]
+        f_lo, f_hi, ch = yf[dy, 0], yf[dy, 1], yf[dy, 2]
+        if f_lo != 0.0:
+            row = image[yi[dy, 0]]
+            for x in range(w):
+                col[x] += f_lo * row[x]
+        if f_hi != 0.0:
+            row = image[yi[dy, 3]]
+            for x in range(w):
+                col[x] += f_hi * row[x]
+        for dx in range(dw):
+            s = 0.0
+            for x in range(xi[dx, 1], xi[dx, 2]):
+                s += col[x]
+            s += xf[dx, 0] * col[xi[dx, 0]] + xf[dx, 1] * col[xi[dx, 3]]
+            v = np.rint(s / (xf[dx, 2] * ch))
+            out[dy, dx] = np.uint8(min(max(v, 0.0), 255.0))
+
+
 def estimate_background(image: np.ndarray, cell: int) -> np.ndarray:
     """(ceil(h / cell), ceil(w / cell)) float32 background grey level per cell (module
-    docstring): cell means, 3x3 minimum, 3x3 mean."""
+    docstring): cell means, 3x3 minimum, 3x3 mean.
+
+    The cell means are OpenCV's ``INTER_AREA`` shrink (the cells are w / ceil(w / cell)
+    pixels wide, not quite ``cell`` when ``cell`` does not divide the frame), computed by
+    :func:`_area_means` in one pass (3695 x 2956: ~1.6 ms against OpenCV's ~28 ms), the same
+    grey levels (tests/tracker/test_detect_levels.py compares them with ``cv2.resize``)."""
     h, w = image.shape
-    small = cv2.resize(image, (-(-w // cell), -(-h // cell)), interpolation=cv2.INTER_AREA).astype(
-        np.float32
-    )
+    dw, dh = -(-w // cell), -(-h // cell)
+    xi, xf = _area_table(w, dw)
+    yi, yf = _area_table(h, dh)
+    means = np.empty((dh, dw), np.uint8)
+    _area_means(np.ascontiguousarray(image), xi, xf, yi, yf, means)
+    small = means.astype(np.float32)
     kernel = np.ones((3, 3), np.uint8)
     small = cv2.erode(small, kernel, borderType=cv2.BORDER_REPLICATE)
     return cv2.blur(small, (3, 3), borderType=cv2.BORDER_REPLICATE)
 
 
+# grey levels: a level interpolated in float64 that lies closer than LEVEL_TIE + LEVEL_TIE_SLOPE
+# x (the spread of the four cells it is interpolated from) to a half grey level may round the
+# other way in OpenCV's arithmetic (float32; its weights are good to ~1.2e-5, so its error grows
+# with the step between the cells: measured <= 4e-5 on smooth levels and <= 1.2e-5 per grey
+# level of spread on random ones, 3695 x 2956): LevelMap takes those levels from OpenCV
+LEVEL_TIE = 6e-5
+LEVEL_TIE_SLOPE = 1e-4
+
+
+def _linear_taps(dsize: int, ssize: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """OpenCV's ``INTER_LINEAR`` taps stretching ``ssize`` samples to ``dsize``: output k
+    samples the input at (k + 0.5) ssize / dsize - 0.5 (float32), clamped to the ends:
+    (dsize,) int64 the left and right samples, (dsize,) float64 the right one's weight."""
+    return _linear_taps_cached(int(dsize), int(ssize))
+
+
+@cache
+def _linear_taps_cached(dsize: int, ssize: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    scale = 1.0 / (dsize / ssize)
+    f = ((np.arange(dsize) + 0.5) * scale - 0.5).astype(np.float32)
+    s = np.floor(f).astype(np.int64)
+    f = (f - s.astype(np.float32)).astype(np.float32)
+    f[s < 0] = 0.0
+    s[s < 0] = 0
+    end = s >= ssize - 1
+    f[end] = 0.0
+    s[end] = ssize - 1
+    taps = (s, np.minimum(s + 1, ssize - 1), f.astype(np.float64))
+    for a in taps:
+        a.setflags(write=False)
+    return taps
+
+
+@njit(cache=True, nogil=True)
+def _bilinear_levels(level, sx, sx1, fx, sy, sy1, fy, out, tie, slope, ties, tie_lo):
+    """``out`` (h, w) uint8: ``level`` (hc, wc) float32 interpolated bilinearly with the taps
+    ``sx``, ``sx1``, ``fx`` (w,) and ``sy``, ``sy1``, ``fy`` (h,) (:func:`_linear_taps`), in
+    float64, rounded half to even and saturated (``cv2.convertScaleAbs``). The pixels within
+    ``tie + slope * spread`` (spread: max - min of the four cells) of a half grey level
+    k + 1/2: their flat indices into ``ties`` (cap,) int64 and k into ``tie_lo`` (cap,) uint8
+    (255 at most); returns their count (more than cap: only the first cap are written)."""
+    hc, wc = level.shape
+    h, w = out.shape
+    rows = np.empty((hc, w))
+    near = np.empty((hc, w))  # per cell row and pixel column: (1/2 - tie band)^2
+    for r in range(hc):
+        r1 = min(r + 1, hc - 1)
+        for x in range(w):
+            a, b = level[r, sx[x]], level[r, sx1[x]]
+            c, d = level[r1, sx[x]], level[r1, sx1[x]]
+            rows[r, x] = a * (1.0 - fx[x]) + b * fx[x]
+            spread = np.float64(max(max(a, b), max(c, d)) - min(min(a, b), min(c, d)))
+            band = max(0.5 - tie - slope * spread, 0.0)
+            near[r, x] = band * band
+    cap = ties.size
+    n = 0
+    for y in range(h):
+        a = rows[sy[y]]
+        b = rows[sy1[y]]
+        lim = near[sy[y]]
+        f = fy[y]
+        g = 1.0 - f
+        o = out[y]
+        count = 0
+        for x in range(w):  # (vectorised: no branch)
+            v = abs(a[x] * g + b[x] * f)
+            r = np.rint(v)
+            d = v - r
+            o[x] = np.uint8(min(r, 255.0))
+            count += d * d > lim[x]
+        if count:
+            for x in range(w):
+                v = abs(a[x] * g + b[x] * f)
+                d = v - np.rint(v)
+                if d * d > lim[x]:
+                    if n < cap:
+                        ties[n] = y * w + x
+                        tie_lo[n] = np.uint8(min(np.floor(v), 255.0))
+                    n += 1
+    return n
+
+
+class LevelMap:
+    """The blob level per pixel over one background estimate (:func:`level_map`), with the
+    ties left open until a frame needs them.
+
+    ``level`` (h, w) uint8 holds the rounded levels of :func:`_bilinear_levels`. At the few
+    pixels of a tie (a level within ``LEVEL_TIE``, plus ``LEVEL_TIE_SLOPE`` per grey level of
+    spread, of k + 1/2, which OpenCV may round to k or k + 1) the grey level is OpenCV's only
+    once :meth:`settle` was called with a frame whose pixel there exceeds k: a pixel at or
+    below k is below the level either way, so it changes nothing in that frame. ``settle``
+    takes OpenCV's values from its vertical pass over just those pixels' columns (a resize's
+    columns are independent). The detection is OpenCV's (``cv2.resize(INTER_LINEAR)`` float32,
+    ``cv2.convertScaleAbs``) pixel for pixel, without its full-size float32 map."""
+
+    CAP = 65536  # ties kept; a background with more (flat, tied) takes OpenCV's map whole
+    MIN_COLUMNS = 16  # OpenCV resizes a single column another way: settle 16 at least
+
+    def __init__(
+        self,
+        shape: tuple[int, int],
+        bg: np.ndarray,
+        cfg: DetectorConfig,
+        out: np.ndarray | None = None,
+    ) -> None:
+        """``out``: an (h, w) uint8 buffer for ``level`` (a stream reuses the last map's: a
+        fresh 10-Mpx array costs its page faults)."""
+        h, w = shape
+        self.grid = (
+            bg + np.maximum(float(cfg.threshold), cfg.relative_level * (255.0 - bg))
+        ).astype(np.float32)  # (hc, wc) the cells' levels
+        hc, wc = self.grid.shape
+        sx, sx1, fx = _linear_taps(w, wc)
+        sy, sy1, fy = _linear_taps(h, hc)
+        ok = out is not None and out.shape == (h, w) and out.dtype == np.uint8
+        self.level = out if ok and out.flags.c_contiguous else np.empty((h, w), np.uint8)
+        ties = np.empty(self.CAP, np.int64)
+        lo = np.empty(self.CAP, np.uint8)
+        n = _bilinear_levels(
+            self.grid, sx, sx1, fx, sy, sy1, fy, self.level, LEVEL_TIE, LEVEL_TIE_SLOPE, ties, lo
+        )
+        self._rows: np.ndarray | None = None
+        if n > self.CAP:
+            full = cv2.resize(self.grid, (w, h), interpolation=cv2.INTER_LINEAR)
+            self.level = cv2.convertScaleAbs(full)
+            n = 0
+        self.ties = ties[:n].copy()  # (t,) flat indices of the open ties
+        self.tie_lo = lo[:n].copy()  # (t,) k of each
+        self.settled = 0  # ties settled so far
+
+    def settle(self, image: np.ndarray | None = None) -> np.ndarray:
+        """Give OpenCV's grey level to the open ties where ``image`` (h, w) uint8 exceeds k
+        (None: to every open tie); returns ``level``."""
+        if self.ties.size == 0:
+            return self.level
+        if image is None:
+            need = np.ones(self.ties.size, dtype=bool)
+        else:
+            need = image.reshape(-1)[self.ties] > self.tie_lo
+            if not need.any():
+                return self.level
+        h, w = self.level.shape
+        ys, xs = np.divmod(self.ties[need], w)
+        cols = np.unique(xs)
+        if cols.size < self.MIN_COLUMNS:
+            cols = np.unique(np.concatenate([cols, np.arange(self.MIN_COLUMNS) % w]))
+        if self._rows is None:  # OpenCV's horizontal pass, (hc, w) float32
+            self._rows = cv2.resize(
+                self.grid, (w, self.grid.shape[0]), interpolation=cv2.INTER_LINEAR
+            )
+        columns = np.ascontiguousarray(self._rows[:, cols])
+        exact = cv2.resize(columns, (cols.size, h), interpolation=cv2.INTER_LINEAR)
+        values = exact[ys, np.searchsorted(cols, xs)]
+        self.level[ys, xs] = cv2.convertScaleAbs(values[None, :])[0]
+        self.settled += int(need.sum())
+        self.ties, self.tie_lo = self.ties[~need], self.tie_lo[~need]
+        return self.level
+
+
 def level_map(shape: tuple[int, int], bg: np.ndarray, cfg: DetectorConfig) -> np.ndarray:
     """(h, w) uint8 blob level per pixel (module docstring, rounded to a grey level) from the
     background cells ``bg``, interpolated bilinearly between the cells' centres. 255: no pixel
-    can be part of a blob there."""
-    h, w = shape
-    level = bg + np.maximum(float(cfg.threshold), cfg.relative_level * (255.0 - bg))
-    full = cv2.resize(level.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
-    # rounded to nearest and saturated in one OpenCV pass (the levels are >= 0)
-    return cv2.convertScaleAbs(full)
+    can be part of a blob there. OpenCV's grey levels (``cv2.resize(INTER_LINEAR)`` float32,
+    then ``cv2.convertScaleAbs``) at every pixel: :class:`LevelMap` with every tie settled."""
+    return LevelMap(shape, bg, cfg).settle()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _join_runs(row, x0, x1, run_label):
     """8-connected components of the runs ``row``, ``x0``, ``x1`` (r,) int64 (sorted row-major,
     no two touching in one row): writes each run's component into ``run_label`` (r,) and returns
@@ -186,14 +424,14 @@ except ImportError:  # pragma: no cover - depends on the numba version
 
 if _cttz is not None:
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True, nogil=True, inline="always")
     def _low_byte(v):
         """Index (0-7) of the lowest non-zero byte of the non-zero uint64 ``v``."""
         return np.int64(_cttz(v)) >> 3
 
 else:  # pragma: no cover
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True, nogil=True, inline="always")
     def _low_byte(v):
         """Index (0-7) of the lowest non-zero byte of the non-zero uint64 ``v``: how many
         byte boundaries its lowest set bit lies above."""
@@ -204,7 +442,7 @@ else:  # pragma: no cover
         return b
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _runs(image, level_px, runs, pixels):
     """The runs of the pixels of ``image`` (h, w) uint8 above ``level_px`` (h, w) uint8, row by
     row, into ``runs`` (cap, 12) int64: row, x0, x1, the offset of its first pixel in
@@ -308,7 +546,7 @@ def _runs(image, level_px, runs, pixels):
     return nr, npx
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _blob_sums(image, level_px, runs, pixels, split_area, split_level):
     """Statistics (m, 7) per blob of the pixels of ``image`` above ``level_px`` (buffers
     ``runs``, ``pixels``: :func:`_runs`), and False when the buffers were too small: the
@@ -421,7 +659,7 @@ def _blob_sums(image, level_px, runs, pixels, split_area, split_level):
     return out, True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _blobs(image, level_px, runs, pixels, split_area, split_level, min_area, max_area, min_flux):
     """The blobs of the pixels of ``image`` above ``level_px`` (buffers ``runs``, ``pixels``:
     :func:`_runs`; the last output False: they were too small): (uv (m, 2),
@@ -519,7 +757,8 @@ class BlobDetector:
     def __init__(self, config: DetectorConfig | None = None) -> None:
         self.config = config or DetectorConfig()
         self.background: np.ndarray | None = None  # cells (estimate_background)
-        self.level: np.ndarray | None = None  # per pixel (level_map)
+        self.level: np.ndarray | None = None  # per pixel (level_map; LevelMap.settle)
+        self.levels: LevelMap | None = None
         self._age = 0
         self._shape: tuple[int, int] | None = None
         self.stages: StageClock | None = None  # times the stages when set (Tracker.time_stages)
@@ -534,11 +773,12 @@ class BlobDetector:
             or self._age >= cfg.background_every
         ):
             self.background = estimate_background(image, cfg.background_cell)
-            self.level = level_map(image.shape, self.background, cfg)
+            self.levels = LevelMap(image.shape, self.background, cfg, out=self.level)
             self._shape = image.shape
             self._age = 0
             if self.stages is not None:
                 self.stages.lap("detect.background")
         self._age += 1
-        assert self.level is not None
+        assert self.levels is not None
+        self.level = self.levels.settle(image)  # this frame's ties (LevelMap)
         return detect_with_level(image, self.level, cfg, self.stages, self.scratch)
