@@ -255,6 +255,7 @@ def _bilinear_levels(level, sx, sx1, fx, sy, sy1, fy, out, tie, slope, ties, tie
             near[r, x] = band * band
     cap = ties.size
     n = 0
+    flag = np.empty(w, np.uint8)
     for y in range(h):
         a = rows[sy[y]]
         b = rows[sy1[y]]
@@ -268,15 +269,15 @@ def _bilinear_levels(level, sx, sx1, fx, sy, sy1, fy, out, tie, slope, ties, tie
             r = np.rint(v)
             d = v - r
             o[x] = np.uint8(min(r, 255.0))
-            count += d * d > lim[x]
+            t = d * d > lim[x]
+            flag[x] = t
+            count += t
         if count:
             for x in range(w):
-                v = abs(a[x] * g + b[x] * f)
-                d = v - np.rint(v)
-                if d * d > lim[x]:
+                if flag[x]:
                     if n < cap:
                         ties[n] = y * w + x
-                        tie_lo[n] = np.uint8(min(np.floor(v), 255.0))
+                        tie_lo[n] = np.uint8(min(np.floor(abs(a[x] * g + b[x] * f)), 255.0))
                     n += 1
     return n
 
