@@ -17,7 +17,8 @@ and the camera with it (the same pixels per metre), so the frames are 3695 x 295
   ``publish`` (into an SHM buffer), ``world`` (motion, firmware) per frame, ``prepare`` (the next
   frames' backgrounds, laid while the planner computes), ``commands`` (clock out -> commands
   in, ``prepare`` included), ``radio`` (-> SSR1 bytes at the firmware) per tick; and the nodes'
-  own per tick: ``tracker node`` (the tick's last frame), ``planner node``, ``radio node``.
+  own per tick: ``tracker node`` (the tick's last frame), ``planner node``, ``radio node``;
+  ``stages_p90_ms`` and ``stages_mean_ms`` the same stages' p90 and mean.
 - the lockstep counters, contacts, minimum separation.
 - ``render_ms``: the realistic renderer alone (``SimCamera``, one reused frame buffer, OpenCV on
   one thread), 50 and 200 robots on a grid of small loops, on the 1280 x 1024 camera and on the
@@ -105,6 +106,7 @@ def loop_run(robots: int, show: str, duration: float, *, processes: bool = False
         "peak_rss_mb": child["peak_rss_mb"],
         "stages_ms": {k: round(v["median_ms"], 3) for k, v in stages.items()},
         "stages_p90_ms": {k: round(v["p90_ms"], 3) for k, v in stages.items()},
+        "stages_mean_ms": {k: round(v["mean_ms"], 3) for k, v in stages.items()},
         "ticks": lock["ticks"],
         "ticks_answered": lock["answered"],
         "ticks_missed": lock["missed"],

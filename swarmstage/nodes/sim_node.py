@@ -443,11 +443,12 @@ class SimNode:
             times.append(seconds)
 
     def stage_ms(self) -> dict[str, dict[str, float]]:
-        """Median and p90 wall ms and the count of every stage (``stages``)."""
+        """Median, p90 and mean wall ms and the count of every stage (``stages``)."""
         return {
             name: {
                 "median_ms": float(np.median(v) * 1e3),
                 "p90_ms": float(np.percentile(v, 90) * 1e3),
+                "mean_ms": float(np.mean(v) * 1e3),
                 "count": len(v),
             }
             for name, v in self.stages.items()

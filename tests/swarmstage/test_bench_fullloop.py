@@ -32,6 +32,8 @@ def test_bench_fullloop_quick(tmp_path):
         assert stages[name] > 0, name
     assert stages["commands"] >= stages["prepare"]  # the wait includes laying the backgrounds
     assert all(row["stages_p90_ms"][k] >= v for k, v in stages.items())
+    assert row["stages_mean_ms"].keys() == stages.keys()
+    assert all(v > 0 for v in row["stages_mean_ms"].values() if v is not None)
     (render,) = report["render_ms"]
     assert render["robots"] == 10 and render["camera"] == "1280x1024" and render["frames"] >= 2
     assert render["background_ms"] > 0 and render["spots_ms"] > 0 and render["frame_ms"] > 0
