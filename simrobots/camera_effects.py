@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
@@ -309,6 +310,10 @@ class RealisticRenderer:
         self._prepared: list[tuple[np.ndarray, np.ndarray]] = []  # (frame buffer, bank rows)
         # id(buffer) -> (buffer, bank rows, spot blocks) of the last frame rendered into it
         self._kept: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # frames touching this many blocks or more finish in two halves (the second on a
+        # helper thread, :meth:`_finish`); more than any frame: one thread
+        self.split_blocks = 1024
+        self._pool: ThreadPoolExecutor | None = None
 
     # ----------------------------------------------------------------------- static scene
 
@@ -459,21 +464,60 @@ class RealisticRenderer:
                        float(sb), Rb)  # fmt: skip
         # the sensor's response and shot noise, the background under it, JPEG of those blocks
         # (a mosaic), into the frame
-        signal = np.float32(255.0) * -np.expm1(-E.astype(np.float32))
-        if p.shot_noise_grey2_per_grey > 0:
-            z = self._shot_slice(signal.size)
-            noise = np.sqrt(np.float32(p.shot_noise_grey2_per_grey) * signal) * z
-        else:
-            noise = np.zeros(0, np.float32)
+        z = self._shot_slice(E.size) if p.shot_noise_grey2_per_grey > 0 else None
         cols = min(nb, 64)
         mosaic = np.zeros((-(-nb // cols) * B, cols * B), np.uint8)
-        K.sensor_blocks(signal, noise, blocks, rows, self.pre, self.W8, cols, mosaic)
-        if p.jpeg_quality > 0:
-            mosaic = _jpeg(mosaic, p.jpeg_quality)
-        K.place_blocks(mosaic, blocks, self.W8, cols, out)
+        # two halves of the blocks (whole mosaic rows), the second on a helper thread: every
+        # step is per pixel or per block (JPEG too), and numpy, the kernels and OpenCV release
+        # the GIL, so the frame is the same and the work takes both cores
+        half = (nb // 2) // cols * cols if nb >= self.split_blocks else 0
+        if half > 0:
+            other = self._helper().submit(
+                self._finish, E, z, blocks, rows, cols, mosaic, half, nb, out
+            )
+            self._finish(E, z, blocks, rows, cols, mosaic, 0, half, out)
+            other.result()
+        else:
+            self._finish(E, z, blocks, rows, cols, mosaic, 0, nb, out)
         if given:
             self._remember(out, rows, blocks)
         return out
+
+    def _finish(
+        self,
+        E: np.ndarray,
+        z: np.ndarray | None,
+        blocks: np.ndarray,
+        rows: np.ndarray,
+        cols: int,
+        mosaic: np.ndarray,
+        i0: int,
+        i1: int,
+        out: np.ndarray,
+    ) -> None:
+        """Blocks ``i0`` to ``i1`` of ``blocks`` (``i0`` a multiple of ``cols``): the sensor's
+        response to their exposure ``E`` and its shot noise (``z`` the normals; None: no shot
+        noise), the background under it, into their tiles of ``mosaic``, JPEG of those tiles,
+        into ``out``."""
+        p = self.profile
+        B = JPEG_BLOCK
+        q0, q1 = i0 * B * B, i1 * B * B
+        signal = np.float32(255.0) * -np.expm1(-E[q0:q1].astype(np.float32))
+        if z is not None:
+            noise = np.sqrt(np.float32(p.shot_noise_grey2_per_grey) * signal) * z[q0:q1]
+        else:
+            noise = np.zeros(0, np.float32)
+        tiles = mosaic[(i0 // cols) * B : -(-i1 // cols) * B]
+        part = blocks[i0:i1]
+        K.sensor_blocks(signal, noise, part, rows, self.pre, self.W8, cols, tiles)
+        if p.jpeg_quality > 0:
+            tiles = _jpeg(tiles, p.jpeg_quality)
+        K.place_blocks(tiles, part, self.W8, cols, out)
+
+    def _helper(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="render")
+        return self._pool
 
     def prepare(self, out: np.ndarray, *, kept: bool = False) -> bool:
         """Draw the background of a coming frame into ``out`` (as :meth:`render`'s ``out``)

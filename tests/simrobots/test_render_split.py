@@ -1,0 +1,43 @@
+"""The realistic renderer finishing a frame's blocks in two halves on two threads draws the same
+frame as on one: every step after the exposure is per pixel or per 8x8 block (JPEG too)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simrobots.camera import SimCamera
+from simrobots.camera_effects import realistic
+from swarmstage.bench.tracker import fleet_trajectories, scaled_camera
+from swarmstage.config import load_arena
+from tracker.camera_model import CameraModel
+from tracker.ledcode import codes_as_arrays, generate_codebook
+
+
+@pytest.mark.parametrize(("robots", "scale"), [(30, 1.0), (200, 2.886751345948129)])
+def test_two_halves_draw_the_frame_of_one(robots, scale):
+    model = CameraModel(scaled_camera(load_arena().camera, scale))
+    codes = codes_as_arrays(generate_codebook(robots))
+    t = np.arange(6) / 30.0
+    poses = fleet_trajectories(robots, t, seed=1, radius=0.02, v_max=0.05, extent=0.6 * scale)
+
+    def frames(split_blocks: int) -> tuple[list[np.ndarray], bool]:
+        cam = SimCamera(model, codes, 1 / 15, seed=4, profile=realistic())
+        renderer = cam._realistic
+        renderer.split_blocks = split_blocks
+        out = np.empty((model.height, model.width), np.uint8)
+        got = []
+        for k in range(t.size):
+            if k % 2:
+                cam.prepare(out, kept=True)  # as the simulator: a kept buffer, prepared
+            got.append(cam.render(poses[k], t[k], out=out).copy())
+        return got, renderer._pool is not None
+
+    one, threaded = frames(1 << 40)
+    assert not threaded
+    two, threaded = frames(64)  # any frame with two mosaic rows of blocks splits
+    assert threaded
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert max(int(f.max()) for f in one) == 255  # saturated LEDs are in the frames
+    assert sum(int((f != one[0]).sum()) for f in one[1:]) > 0  # and they move
