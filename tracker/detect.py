@@ -326,6 +326,8 @@ class LevelMap:
             full = cv2.resize(self.grid, (w, h), interpolation=cv2.INTER_LINEAR)
             self.level = cv2.convertScaleAbs(full)
             n = 0
+        # per band of rows that _runs reads at a time, a level at or below all of its levels
+        self.floor = _band_floor(self.grid.min(axis=1), sy, sy1, h, max(1, 16384 // w))
         self.ties = ties[:n].copy()  # (t,) flat indices of the open ties
         self.tie_lo = lo[:n].copy()  # (t,) k of each
         self.settled = 0  # ties settled so far
@@ -444,7 +446,7 @@ else:  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
-def _runs(image, level_px, runs, pixels):
+def _runs(image, level_px, floor, runs, pixels):
     """The runs of the pixels of ``image`` (h, w) uint8 above ``level_px`` (h, w) uint8, row by
     row, into ``runs`` (cap, 12) int64: row, x0, x1, the offset of its first pixel in
     ``pixels``, then area and the sums over its pixels of w, w x, w y, w x^2, w y^2, w x y
@@ -456,7 +458,10 @@ def _runs(image, level_px, runs, pixels):
     The frame is read in bands of rows that stay in the cache: the comparison into a band
     mask (one byte a pixel, a loop the compiler vectorises), the mask's 8-byte words that hold
     a set pixel, the spans of set bytes in those words (bit operations), and the runs' sums
-    from the pixels while they are still in the cache."""
+    from the pixels while they are still in the cache. ``floor`` (ceil(h / band),) uint8: a
+    grey level at or below every level of each band (``LevelMap.floor``; empty: none), so
+    that a band whose pixels are all at or below it is passed over on its maximum alone,
+    without reading its levels (most of a frame's bands hold no LED)."""
     h, w = image.shape
     img = image.reshape(-1)
     lvl = level_px.reshape(-1)
@@ -473,6 +478,12 @@ def _runs(image, level_px, runs, pixels):
         hi = min(y0 + band, h) * w
         m = hi - lo
         a_img = img[lo:hi]
+        if floor.size > 0:
+            top = np.uint8(0)
+            for j in range(m):  # (vectorised)
+                top = max(top, a_img[j])
+            if top <= floor[y0 // band]:
+                continue
         a_lvl = lvl[lo:hi]
         for j in range(m):
             mask[j] = np.uint8(a_img[j] > a_lvl[j])
@@ -548,7 +559,7 @@ def _runs(image, level_px, runs, pixels):
 
 
 @njit(cache=True, nogil=True)
-def _blob_sums(image, level_px, runs, pixels, split_area, split_level):
+def _blob_sums(image, level_px, floor, runs, pixels, split_area, split_level):
     """Statistics (m, 7) per blob of the pixels of ``image`` above ``level_px`` (buffers
     ``runs``, ``pixels``: :func:`_runs`), and False when the buffers were too small: the
     components, each larger than ``split_area`` pixels replaced by its cores at
@@ -556,7 +567,7 @@ def _blob_sums(image, level_px, runs, pixels, split_area, split_level):
     w x, w y, w x^2, w y^2, w x y. A component's sums are added up per run in integers
     (exact, in any order); a core's weights are not integers: its sums add its pixels one by
     one in row-major order."""
-    nr, npx = _runs(image, level_px, runs, pixels)
+    nr, npx = _runs(image, level_px, floor, runs, pixels)
     if nr < 0:
         return np.zeros((0, 7)), False
     row = runs[:nr, 0].copy()
@@ -661,12 +672,14 @@ def _blob_sums(image, level_px, runs, pixels, split_area, split_level):
 
 
 @njit(cache=True, nogil=True)
-def _blobs(image, level_px, runs, pixels, split_area, split_level, min_area, max_area, min_flux):
-    """The blobs of the pixels of ``image`` above ``level_px`` (buffers ``runs``, ``pixels``:
-    :func:`_runs`; the last output False: they were too small): (uv (m, 2),
+def _blobs(
+    image, level_px, floor, runs, pixels, split_area, split_level, min_area, max_area, min_flux
+):
+    """The blobs of the pixels of ``image`` above ``level_px`` (``floor``, buffers ``runs``,
+    ``pixels``: :func:`_runs`; the last output False: they were too small): (uv (m, 2),
     area (m,) int64, flux (m,), cov (m, 3)) of the components and cores (:func:`_blob_sums`)
     with ``min_area`` <= area <= ``max_area`` and flux >= ``min_flux`` (:class:`Blobs`)."""
-    stats, ok = _blob_sums(image, level_px, runs, pixels, split_area, split_level)
+    stats, ok = _blob_sums(image, level_px, floor, runs, pixels, split_area, split_level)
     m = 0
     for j in range(stats.shape[0]):
         a, f = stats[j, 0], stats[j, 1]
@@ -697,6 +710,27 @@ def detect_with_background(image: np.ndarray, bg: np.ndarray, cfg: DetectorConfi
     return detect_with_level(image, level_map(image.shape, bg, cfg), cfg)
 
 
+_NO_FLOOR = np.zeros(0, np.uint8)
+
+
+@njit(cache=True, nogil=True)
+def _band_floor(row_min, sy, sy1, h, band):
+    """(ceil(h / band),) uint8: per band of ``band`` pixel rows, a grey level at or below all
+    of its levels (the ``floor`` of :func:`_runs`): the lowest cell level of the cell rows
+    its pixel rows are interpolated from (``row_min`` (hc,) float32 each cell row's lowest;
+    the taps ``sy``, ``sy1`` (h,) of :func:`_linear_taps`), rounded down, less 1 (a tie may
+    settle one grey level lower; the interpolation lies between its cells' levels)."""
+    out = np.empty((h + band - 1) // band, np.uint8)
+    for b in range(out.size):
+        y0 = b * band
+        y1 = min(y0 + band, h) - 1
+        lowest = np.float64(row_min[sy[y0]])
+        for r in range(sy[y0], sy1[y1] + 1):
+            lowest = min(lowest, np.float64(row_min[r]))
+        out[b] = np.uint8(min(max(np.floor(lowest) - 1.0, 0.0), 255.0))
+    return out
+
+
 class DetectScratch:
     """Buffers of the compiled detection (:func:`_runs`), kept between frames and doubled
     whenever a frame needs more: a frame allocates nothing large."""
@@ -716,17 +750,22 @@ def detect_with_level(
     cfg: DetectorConfig,
     stages: StageClock | None = None,
     scratch: DetectScratch | None = None,
+    floor: np.ndarray | None = None,
 ) -> Blobs:
     """Blobs of ``image`` (h, w) uint8 whose pixels exceed ``level_px`` (h, w) uint8
     (:func:`level_map`); ``stages`` times it (``detect.blobs``); ``scratch`` the buffers to
-    use (a stream of frames keeps one)."""
+    use (a stream of frames keeps one); ``floor`` the levels' band floors (:func:`_runs`,
+    ``LevelMap.floor``; None: every band is compared)."""
     scratch = scratch or DetectScratch()
     image = np.ascontiguousarray(image)
     level_px = np.ascontiguousarray(level_px)
+    if floor is None:
+        floor = _NO_FLOOR
     while True:
         uv, area, flux, cov, ok = _blobs(
             image,
             level_px,
+            floor,
             scratch.runs,
             scratch.pixels,
             cfg.split_area,
@@ -782,4 +821,5 @@ class BlobDetector:
         self._age += 1
         assert self.levels is not None
         self.level = self.levels.settle(image)  # this frame's ties (LevelMap)
-        return detect_with_level(image, self.level, cfg, self.stages, self.scratch)
+        floor = self.levels.floor
+        return detect_with_level(image, self.level, cfg, self.stages, self.scratch, floor)

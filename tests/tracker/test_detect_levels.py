@@ -134,6 +134,13 @@ def test_level_map_is_opencvs_and_has_ties_to_settle(big, lab):
             # away from the ties the unsettled map is OpenCV's already
             differ = np.flatnonzero(lm.level.ravel() != expected.ravel())
             assert np.isin(differ, lm.ties).all()
+            # each band's floor is at or below its levels, settled or not, and close to them
+            h, w = image.shape
+            band = max(1, 16384 // w)
+            for levels in (lm.level, expected):
+                low = [levels[y : y + band].min() for y in range(0, h, band)]
+                assert (lm.floor <= np.array(low)).all()
+                assert (np.array(low) - lm.floor.astype(int) <= 3).mean() > 0.9
     # a full-loop frame has hundreds of ties (levels within LEVEL_TIE of k + 1/2), and some
     # of them round the other way than float64 would
     assert min(ties[: len(big)]) > 100
