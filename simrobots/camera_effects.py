@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -313,6 +314,7 @@ class RealisticRenderer:
         # frames touching this many blocks or more finish in two halves (the second on a
         # helper thread, :meth:`_finish`); more than any frame: one thread
         self.split_blocks = 1024
+        self.split_frames = [0, 0]  # frames split: second half drawn here, by the helper
         self._pool: ThreadPoolExecutor | None = None
 
     # ----------------------------------------------------------------------- static scene
@@ -467,16 +469,30 @@ class RealisticRenderer:
         z = self._shot_slice(E.size) if p.shot_noise_grey2_per_grey > 0 else None
         cols = min(nb, 64)
         mosaic = np.zeros((-(-nb // cols) * B, cols * B), np.uint8)
-        # two halves of the blocks (whole mosaic rows), the second on a helper thread: every
-        # step is per pixel or per block (JPEG too), and numpy, the kernels and OpenCV release
-        # the GIL, so the frame is the same and the work takes both cores
+        # two halves of the blocks (whole mosaic rows), the second offered to a helper thread:
+        # every step is per pixel or per block (JPEG too), and numpy, the kernels and OpenCV
+        # release the GIL, so the frame is the same and the work takes both cores. A helper
+        # that has not started when the first half is done (a loaded machine: no core free)
+        # leaves the second half to this thread, which never waits for a thread to be
+        # scheduled.
         half = (nb // 2) // cols * cols if nb >= self.split_blocks else 0
         if half > 0:
-            other = self._helper().submit(
-                self._finish, E, z, blocks, rows, cols, mosaic, half, nb, out
-            )
+            claim = threading.Lock()  # taken by whoever draws the second half
+
+            def second() -> bool:
+                if not claim.acquire(blocking=False):
+                    return False
+                self._finish(E, z, blocks, rows, cols, mosaic, half, nb, out)
+                return True
+
+            other = self._helper().submit(second)
             self._finish(E, z, blocks, rows, cols, mosaic, 0, half, out)
-            other.result()
+            if claim.acquire(blocking=False):
+                self._finish(E, z, blocks, rows, cols, mosaic, half, nb, out)
+                self.split_frames[0] += 1
+            else:
+                other.result()  # the helper draws it: wait for it
+                self.split_frames[1] += 1
         else:
             self._finish(E, z, blocks, rows, cols, mosaic, 0, nb, out)
         if given:

@@ -1,7 +1,11 @@
 """The realistic renderer finishing a frame's blocks in two halves on two threads draws the same
-frame as on one: every step after the exposure is per pixel or per 8x8 block (JPEG too)."""
+frame as on one: every step after the exposure is per pixel or per 8x8 block (JPEG too). Both
+ways the second half goes are checked: drawn by the helper thread, or by the rendering thread
+when the helper has not started."""
 
 from __future__ import annotations
+
+from concurrent.futures import Future
 
 import numpy as np
 import pytest
@@ -21,23 +25,42 @@ def test_two_halves_draw_the_frame_of_one(robots, scale):
     t = np.arange(6) / 30.0
     poses = fleet_trajectories(robots, t, seed=1, radius=0.02, v_max=0.05, extent=0.6 * scale)
 
-    def frames(split_blocks: int) -> tuple[list[np.ndarray], bool]:
+    class Now:
+        """An executor that runs a task at once: the helper draws the second half."""
+
+        def submit(self, fn):  # noqa: ANN001, ANN202
+            done = Future()
+            done.set_result(fn())
+            return done
+
+    class Never:
+        """An executor that never runs a task: this thread draws both halves."""
+
+        def submit(self, fn):  # noqa: ANN001, ANN202, ARG002
+            return Future()
+
+    def frames(split_blocks: int, helper=None) -> tuple[list[np.ndarray], list[int]]:  # noqa: ANN001
         cam = SimCamera(model, codes, 1 / 15, seed=4, profile=realistic())
         renderer = cam._realistic
         renderer.split_blocks = split_blocks
+        if helper is not None:
+            renderer._helper = lambda: helper
         out = np.empty((model.height, model.width), np.uint8)
         got = []
         for k in range(t.size):
             if k % 2:
                 cam.prepare(out, kept=True)  # as the simulator: a kept buffer, prepared
             got.append(cam.render(poses[k], t[k], out=out).copy())
-        return got, renderer._pool is not None
+        return got, renderer.split_frames
 
-    one, threaded = frames(1 << 40)
-    assert not threaded
-    two, threaded = frames(64)  # any frame with two mosaic rows of blocks splits
-    assert threaded
-    for a, b in zip(one, two, strict=True):
-        np.testing.assert_array_equal(a, b)
+    one, split = frames(1 << 40)
+    assert split == [0, 0]
+    for helper, counted in ((None, None), (Now(), [0, t.size]), (Never(), [t.size, 0])):
+        two, split = frames(64, helper)  # any frame with two mosaic rows of blocks splits
+        assert sum(split) == t.size
+        if counted is not None:
+            assert split == counted
+        for a, b in zip(one, two, strict=True):
+            np.testing.assert_array_equal(a, b)
     assert max(int(f.max()) for f in one) == 255  # saturated LEDs are in the frames
     assert sum(int((f != one[0]).sum()) for f in one[1:]) > 0  # and they move
