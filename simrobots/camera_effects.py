@@ -44,6 +44,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -269,6 +270,8 @@ class RealisticRenderer:
     per-frame noise streams.
     """
 
+    SPLIT_PAUSE = 90  # frames drawn on one thread after splitting did not pay (3 s)
+
     def __init__(
         self, model: CameraModel, profile: CameraProfile, rng: np.random.Generator, seed: int
     ) -> None:
@@ -315,6 +318,8 @@ class RealisticRenderer:
         # helper thread, :meth:`_finish`); more than any frame: one thread
         self.split_blocks = 1024
         self.split_frames = [0, 0]  # frames split: second half drawn here, by the helper
+        self._split_wait = 0.0  # running mean of the wait for the helper, in halves
+        self._split_pause = 0  # frames left to draw on one thread
         self._pool: ThreadPoolExecutor | None = None
 
     # ----------------------------------------------------------------------- static scene
@@ -476,6 +481,9 @@ class RealisticRenderer:
         # leaves the second half to this thread, which never waits for a thread to be
         # scheduled.
         half = (nb // 2) // cols * cols if nb >= self.split_blocks else 0
+        if half > 0 and self._split_pause > 0:  # splitting did not pay lately
+            self._split_pause -= 1
+            half = 0
         if half > 0:
             claim = threading.Lock()  # taken by whoever draws the second half
 
@@ -486,13 +494,18 @@ class RealisticRenderer:
                 return True
 
             other = self._helper().submit(second)
+            t0 = time.perf_counter()
             self._finish(E, z, blocks, rows, cols, mosaic, 0, half, out)
+            t1 = time.perf_counter()
             if claim.acquire(blocking=False):
                 self._finish(E, z, blocks, rows, cols, mosaic, half, nb, out)
                 self.split_frames[0] += 1
+                waited = 1.0  # no gain
             else:
                 other.result()  # the helper draws it: wait for it
                 self.split_frames[1] += 1
+                waited = (time.perf_counter() - t1) / max(t1 - t0, 1e-6)
+            self._split_paid(waited)
         else:
             self._finish(E, z, blocks, rows, cols, mosaic, 0, nb, out)
         if given:
@@ -529,6 +542,16 @@ class RealisticRenderer:
         if p.jpeg_quality > 0:
             tiles = _jpeg(tiles, p.jpeg_quality)
         K.place_blocks(tiles, part, self.W8, cols, out)
+
+    def _split_paid(self, waited: float) -> None:
+        """Book a split frame: ``waited`` the time left waiting for the second half (or 1: it
+        was drawn here) over the time the first took. When the helper lately left this
+        thread waiting most of a half's time (no core to spare: other jobs), frames are drawn
+        on one thread for the next ``SPLIT_PAUSE`` frames, then splitting is tried again."""
+        self._split_wait = 0.8 * self._split_wait + 0.2 * waited
+        if self._split_wait > 0.7:
+            self._split_pause = self.SPLIT_PAUSE
+            self._split_wait = 0.0
 
     def _helper(self) -> ThreadPoolExecutor:
         if self._pool is None:

@@ -22,7 +22,7 @@ from tracker.ledcode import codes_as_arrays, generate_codebook
 def test_two_halves_draw_the_frame_of_one(robots, scale):
     model = CameraModel(scaled_camera(load_arena().camera, scale))
     codes = codes_as_arrays(generate_codebook(robots))
-    t = np.arange(6) / 30.0
+    t = np.arange(8) / 30.0
     poses = fleet_trajectories(robots, t, seed=1, radius=0.02, v_max=0.05, extent=0.6 * scale)
 
     class Now:
@@ -55,11 +55,12 @@ def test_two_halves_draw_the_frame_of_one(robots, scale):
 
     one, split = frames(1 << 40)
     assert split == [0, 0]
-    for helper, counted in ((None, None), (Now(), [0, t.size]), (Never(), [t.size, 0])):
+    for helper in (None, Now(), Never()):
         two, split = frames(64, helper)  # any frame with two mosaic rows of blocks splits
-        assert sum(split) == t.size
-        if counted is not None:
-            assert split == counted
+        if isinstance(helper, Now):  # the helper draws every second half, with no wait
+            assert split == [0, t.size]
+        elif isinstance(helper, Never):  # this thread draws them: no gain, splitting pauses
+            assert split[1] == 0 and 1 <= split[0] < t.size
         for a, b in zip(one, two, strict=True):
             np.testing.assert_array_equal(a, b)
     assert max(int(f.max()) for f in one) == 255  # saturated LEDs are in the frames
