@@ -270,7 +270,8 @@ class RealisticRenderer:
     per-frame noise streams.
     """
 
-    SPLIT_PAUSE = 90  # frames drawn on one thread after splitting did not pay (3 s)
+    SPLIT_CYCLE = 90  # frames (3 s) between the renderer's trials of splitting (_split_choice)
+    SPLIT_PROBE = 6  # frames drawn each way per trial
 
     def __init__(
         self, model: CameraModel, profile: CameraProfile, rng: np.random.Generator, seed: int
@@ -318,8 +319,9 @@ class RealisticRenderer:
         # helper thread, :meth:`_finish`); more than any frame: one thread
         self.split_blocks = 1024
         self.split_frames = [0, 0]  # frames split: second half drawn here, by the helper
-        self._split_wait = 0.0  # running mean of the wait for the helper, in halves
-        self._split_pause = 0  # frames left to draw on one thread
+        self._split_count = 0  # frames that could split (_split_choice)
+        self._split_times: tuple[list[float], list[float]] = ([], [])  # s: one, two halves
+        self._split_on = True
         self._pool: ThreadPoolExecutor | None = None
 
     # ----------------------------------------------------------------------- static scene
@@ -481,10 +483,9 @@ class RealisticRenderer:
         # leaves the second half to this thread, which never waits for a thread to be
         # scheduled.
         half = (nb // 2) // cols * cols if nb >= self.split_blocks else 0
-        if half > 0 and self._split_pause > 0:  # splitting did not pay lately
-            self._split_pause -= 1
-            half = 0
-        if half > 0:
+        split = half > 0 and self._split_choice()
+        t0 = time.perf_counter()
+        if split:
             claim = threading.Lock()  # taken by whoever draws the second half
 
             def second() -> bool:
@@ -494,20 +495,17 @@ class RealisticRenderer:
                 return True
 
             other = self._helper().submit(second)
-            t0 = time.perf_counter()
             self._finish(E, z, blocks, rows, cols, mosaic, 0, half, out)
-            t1 = time.perf_counter()
             if claim.acquire(blocking=False):
                 self._finish(E, z, blocks, rows, cols, mosaic, half, nb, out)
                 self.split_frames[0] += 1
-                waited = 1.0  # no gain
             else:
                 other.result()  # the helper draws it: wait for it
                 self.split_frames[1] += 1
-                waited = (time.perf_counter() - t1) / max(t1 - t0, 1e-6)
-            self._split_paid(waited)
         else:
             self._finish(E, z, blocks, rows, cols, mosaic, 0, nb, out)
+        if half > 0:
+            self._split_times[split].append(time.perf_counter() - t0)
         if given:
             self._remember(out, rows, blocks)
         return out
@@ -543,15 +541,23 @@ class RealisticRenderer:
             tiles = _jpeg(tiles, p.jpeg_quality)
         K.place_blocks(tiles, part, self.W8, cols, out)
 
-    def _split_paid(self, waited: float) -> None:
-        """Book a split frame: ``waited`` the time left waiting for the second half (or 1: it
-        was drawn here) over the time the first took. When the helper lately left this
-        thread waiting most of a half's time (no core to spare: other jobs), frames are drawn
-        on one thread for the next ``SPLIT_PAUSE`` frames, then splitting is tried again."""
-        self._split_wait = 0.8 * self._split_wait + 0.2 * waited
-        if self._split_wait > 0.7:
-            self._split_pause = self.SPLIT_PAUSE
-            self._split_wait = 0.0
+    def _split_choice(self) -> bool:
+        """Whether this frame's blocks are drawn in two halves. A split pays only when a core
+        is free (on a machine busy with other jobs the helper thread waits to be scheduled
+        and this thread for it), so the renderer tries both: of every ``SPLIT_CYCLE`` frames
+        that could split, the first ``SPLIT_PROBE`` split, the next ``SPLIT_PROBE`` do not,
+        and the rest go the way whose median wall time was the lower (the frame is the same
+        either way)."""
+        k = self._split_count % self.SPLIT_CYCLE
+        self._split_count += 1
+        if k == 0:
+            self._split_times = ([], [])
+        if k < 2 * self.SPLIT_PROBE:
+            return k < self.SPLIT_PROBE
+        if k == 2 * self.SPLIT_PROBE:
+            one, two = self._split_times
+            self._split_on = bool(one and two and np.median(two) < np.median(one))
+        return self._split_on
 
     def _helper(self) -> ThreadPoolExecutor:
         if self._pool is None:

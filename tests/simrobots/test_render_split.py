@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from simrobots.camera import SimCamera
-from simrobots.camera_effects import realistic
+from simrobots.camera_effects import RealisticRenderer, realistic
 from swarmstage.bench.tracker import fleet_trajectories, scaled_camera
 from swarmstage.config import load_arena
 from tracker.camera_model import CameraModel
@@ -55,13 +55,31 @@ def test_two_halves_draw_the_frame_of_one(robots, scale):
 
     one, split = frames(1 << 40)
     assert split == [0, 0]
+    assert RealisticRenderer.SPLIT_PROBE == 6  # the first 6 frames split, the next 6 not
     for helper in (None, Now(), Never()):
         two, split = frames(64, helper)  # any frame with two mosaic rows of blocks splits
-        if isinstance(helper, Now):  # the helper draws every second half, with no wait
-            assert split == [0, t.size]
-        elif isinstance(helper, Never):  # this thread draws them: no gain, splitting pauses
-            assert split[1] == 0 and 1 <= split[0] < t.size
+        if helper is None:
+            assert sum(split) == 6
+        elif isinstance(helper, Now):  # the helper draws every second half
+            assert split == [0, 6]
+        else:  # the helper never starts: this thread draws the second halves
+            assert split == [6, 0]
         for a, b in zip(one, two, strict=True):
             np.testing.assert_array_equal(a, b)
     assert max(int(f.max()) for f in one) == 255  # saturated LEDs are in the frames
     assert sum(int((f != one[0]).sum()) for f in one[1:]) > 0  # and they move
+
+
+def test_the_faster_way_is_kept_until_the_next_trial():
+    model = CameraModel(load_arena().camera)
+    cam = SimCamera(model, codes_as_arrays(generate_codebook(4)), 1 / 15, profile=realistic())
+    r = cam._realistic
+    probe, cycle = RealisticRenderer.SPLIT_PROBE, RealisticRenderer.SPLIT_CYCLE
+    for split_ms, one_ms in ((9.0, 7.0), (5.0, 7.0)):
+        ways = []
+        for _ in range(cycle):
+            way = r._split_choice()
+            ways.append(way)
+            r._split_times[way].append((split_ms if way else one_ms) * 1e-3)
+        assert ways[:probe] == [True] * probe and ways[probe : 2 * probe] == [False] * probe
+        assert set(ways[2 * probe :]) == {split_ms < one_ms}
