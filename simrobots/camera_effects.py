@@ -608,8 +608,7 @@ class RealisticRenderer:
         full = self.height // B
         view = out[: full * B].reshape(full, B * self.width)
         changed = rows != old_rows
-        for b in np.flatnonzero(changed[:full]).tolist():
-            view[b] = bands[rows[b] * self.H8 + b]
+        K.copy_bands(bands, rows, changed[:full], self.H8, view)
         if full < self.H8 and changed[full]:
             out[full * B :] = self.post[rows[full], full * B : self.height]
         stale = old_blocks[~changed[old_blocks // self.W8]]

@@ -194,6 +194,20 @@ def place_blocks(mosaic: np.ndarray, blocks: np.ndarray, W8: int, cols: int, out
 
 
 @numba.njit(cache=True, nogil=True)
+def copy_bands(bands: np.ndarray, rows: np.ndarray, changed: np.ndarray, H8: int, view):  # noqa: ANN001
+    """view (full, B * W) uint8 <- the 8-row bands ``b`` with ``changed[b]``: band b of bank
+    frame ``rows[b]`` (``bands`` (k * H8, B * W), bank frame r's band b at row r * H8 + b).
+    One call, the GIL released: the copies of a frame's bands do not queue for it one by one
+    behind the other threads."""
+    for b in range(view.shape[0]):
+        if changed[b]:
+            src = bands[rows[b] * H8 + b]
+            dst = view[b]
+            for j in range(dst.shape[0]):
+                dst[j] = src[j]
+
+
+@numba.njit(cache=True, nogil=True)
 def restore_blocks(post: np.ndarray, rows: np.ndarray, blocks: np.ndarray, W8: int, out):  # noqa: ANN001
     """out (H, W) uint8 <- the background of the listed blocks: block b from bank frame
     ``rows[b // W8]`` of ``post`` (k, Hp, W), cropped to the frame."""
