@@ -233,17 +233,17 @@ def _linear_taps_cached(dsize: int, ssize: int) -> tuple[np.ndarray, np.ndarray,
 
 
 @njit(cache=True, nogil=True)
-def _bilinear_levels(level, sx, sx1, fx, sy, sy1, fy, out, tie, slope, ties, tie_lo):
+def _bilinear_levels(level, sx, sx1, fx, sy, sy1, fy, out, tie, slope, ties, tie_lo, rows, near):
     """``out`` (h, w) uint8: ``level`` (hc, wc) float32 interpolated bilinearly with the taps
     ``sx``, ``sx1``, ``fx`` (w,) and ``sy``, ``sy1``, ``fy`` (h,) (:func:`_linear_taps`), in
     float64, rounded half to even and saturated (``cv2.convertScaleAbs``). The pixels within
     ``tie + slope * spread`` (spread: max - min of the four cells) of a half grey level
     k + 1/2: their flat indices into ``ties`` (cap,) int64 and k into ``tie_lo`` (cap,) uint8
-    (255 at most); returns their count (more than cap: only the first cap are written)."""
+    (255 at most); returns their count (more than cap: only the first cap are written).
+    ``rows``, ``near`` (hc, w) float64: work buffers (the cell rows interpolated along the
+    pixel columns, and per cell row and pixel column (1/2 - the tie band)^2)."""
     hc, wc = level.shape
     h, w = out.shape
-    rows = np.empty((hc, w))
-    near = np.empty((hc, w))  # per cell row and pixel column: (1/2 - tie band)^2
     for r in range(hc):
         r1 = min(r + 1, hc - 1)
         for x in range(w):
@@ -303,10 +303,11 @@ class LevelMap:
         shape: tuple[int, int],
         bg: np.ndarray,
         cfg: DetectorConfig,
-        out: np.ndarray | None = None,
+        reuse: LevelMap | None = None,
     ) -> None:
-        """``out``: an (h, w) uint8 buffer for ``level`` (a stream reuses the last map's: a
-        fresh 10-Mpx array costs its page faults)."""
+        """``reuse``: the stream's previous map, whose buffers (``level`` and the work arrays)
+        this one takes over when the sizes match (fresh multi-megabyte arrays cost their page
+        faults: ~7 ms a 3695 x 2956 map)."""
         h, w = shape
         self.grid = (
             bg + np.maximum(float(cfg.threshold), cfg.relative_level * (255.0 - bg))
@@ -314,13 +315,23 @@ class LevelMap:
         hc, wc = self.grid.shape
         sx, sx1, fx = _linear_taps(w, wc)
         sy, sy1, fy = _linear_taps(h, hc)
-        ok = out is not None and out.shape == (h, w) and out.dtype == np.uint8
-        self.level = out if ok and out.flags.c_contiguous else np.empty((h, w), np.uint8)
-        ties = np.empty(self.CAP, np.int64)
-        lo = np.empty(self.CAP, np.uint8)
+        old = reuse._work if reuse is not None and reuse.level.shape == (h, w) else None
+        if old is not None and old[0].shape == (hc, w):
+            self._work = old
+            self.level = reuse.level
+        else:
+            self._work = (
+                np.empty((hc, w)),
+                np.empty((hc, w)),
+                np.empty(self.CAP, np.int64),
+                np.empty(self.CAP, np.uint8),
+            )
+            self.level = np.empty((h, w), np.uint8)
+        rows, near, ties, lo = self._work
         n = _bilinear_levels(
-            self.grid, sx, sx1, fx, sy, sy1, fy, self.level, LEVEL_TIE, LEVEL_TIE_SLOPE, ties, lo
-        )
+            self.grid, sx, sx1, fx, sy, sy1, fy, self.level, LEVEL_TIE, LEVEL_TIE_SLOPE, ties, lo,
+            rows, near,
+        )  # fmt: skip
         self._rows: np.ndarray | None = None
         if n > self.CAP:
             full = cv2.resize(self.grid, (w, h), interpolation=cv2.INTER_LINEAR)
@@ -813,7 +824,7 @@ class BlobDetector:
             or self._age >= cfg.background_every
         ):
             self.background = estimate_background(image, cfg.background_cell)
-            self.levels = LevelMap(image.shape, self.background, cfg, out=self.level)
+            self.levels = LevelMap(image.shape, self.background, cfg, reuse=self.levels)
             self._shape = image.shape
             self._age = 0
             if self.stages is not None:
