@@ -386,16 +386,19 @@ class TrackManager:
         cfg = self.cfg
         axis = pairs.axis[cols]
         # front/back: the end that keeps the heading continuous, unless C is seen only beside
-        # the other end (the track had it backwards). The C sample is read on the side the
-        # heading puts it: on, off, or unknown (a hot spot there); a blob on the other side is
-        # a stray, not the C LED.
+        # the other end (the track had it backwards) -- also when the heading's side is a hot
+        # zone, where C cannot be seen: a blob (off the hot spots) at the other end's C place
+        # is C (no other robot's LED can be there); a campaign episode had a track backwards
+        # for 2 s beside a reflection, and its robot, driven the wrong way, hit a neighbour.
+        # The C sample is read on the side the heading puts it: on, off, or unknown (a hot
+        # spot there); a blob on the other side is a stray, not the C LED.
         cont = np.where(np.abs(wrap_angle(axis - pred_theta)) <= np.pi / 2, 1, -1)
         c_a, c_b = pairs.c_a[cols], pairs.c_b[cols]
         h_a, h_b = pairs.hot_a[cols], pairs.hot_b[cols]
         c_cont = np.where(cont == 1, c_a, c_b)
         h_cont = np.where(cont == 1, h_a, h_b)
         c_other = np.where(cont == 1, c_b, c_a)
-        flip = (c_cont < 0) & ~h_cont & (c_other >= 0)
+        flip = (c_cont < 0) & (c_other >= 0)
         orient = np.where(flip, -cont, cont)
         c_used = np.where(flip, c_other, c_cont)
         sample = np.where(c_used >= 0, 1, np.where(h_cont & ~flip, -1, 0)).astype(np.int8)

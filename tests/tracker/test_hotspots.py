@@ -80,6 +80,29 @@ def test_a_hot_spot_beside_a_robot_is_no_c_and_starts_no_track():
     assert s2[0] == 0 and abs(tm2.theta[0]) < 1e-9 or abs(abs(tm2.theta[0]) - np.pi) < 1e-9
 
 
+def test_a_backwards_track_flips_on_c_beside_its_tail_also_when_its_c_place_is_hot():
+    """Campaign episode 105: beside a reflection a track took a wrong pair and came back
+    backwards; the C place its heading put beside the nose lay in the reflection's hot zone,
+    so C was never read there, and the real C, lit beside the tail, did not flip it: for 2 s
+    the robot was driven the wrong way and hit a neighbour. C seen beside the tail flips it."""
+    cfg = TrackConfig()
+    pose = np.array([[0.0, 0.0, 0.0]])
+    leds = led_positions(pose)[0]
+    tail_c = leds[1] + [0.0, -0.015]  # where C would be if F were R: the backwards C place
+    hs = HotSpots()
+    for k in range(70):  # a glare patch there
+        hs.update(k * DT, tail_c[None], np.ones(1, bool), np.zeros(1, bool),
+                  np.array([[4e-6, 4e-6, 0.0]]))  # fmt: skip
+    assert hs.in_zone(tail_c[None]).tolist() == [True]
+    tm = TrackManager(cfg)
+    tm.step(0.0, leds)
+    assert abs(tm.theta[0]) < 1e-9
+    tm.theta[0] = np.pi  # the track backwards
+    xy = np.concatenate([leds, tail_c[None]])  # C lit beside R, the glare beside F
+    samples, _, _, _ = tm.step(DT, xy, hs.match(xy), hs.in_zone)
+    assert abs(tm.theta[0]) < 1e-6 and samples[0] == 1  # flipped: heading 0, C read lit
+
+
 def test_c_read_in_a_hot_zone_is_unknown_and_a_hot_end_coasts():
     cfg = TrackConfig()
     pose = np.array([[0.2, 0.0, 0.0]])
