@@ -212,7 +212,9 @@ class HotSpots:
             self.first[restart] = t
             self.frames[restart] = 1
             self.learned[restart] = False
-        new = ~hit & ~reset
+        # a blob at a robot's place is a candidate too (its count restarts every frame, it is
+        # never learned): ``blinking`` then knows whether it blinks
+        new = ~hit
         if np.any(new):
             m = int(new.sum())
             self.xy = np.concatenate([self.xy, pts[new]])

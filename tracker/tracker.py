@@ -262,9 +262,13 @@ class Tracker:
         if image is not None:
             found = self._anonymous(used)
             found = np.concatenate([found, self._r_and_c(stamp, xy, used | hot, found)])
-            anonymous = self.unidentified.update(
-                stamp, found, xy[~(hot | used)], self._identified_now()
-            )
+            # its LEDs are still there: an untaken blob within reach that blinked lately (C's
+            # code). A steady one is a reflection: campaign episode 149 had a robot picked up
+            # beside a reflection, the reflection (kept unlearned by the memory) kept the
+            # memory for 25 s, on another robot's goal
+            lit = xy[~(hot | used)]
+            lit = lit[self.hot_spots.blinking(lit, stamp, C_BLINK_WITHIN)]
+            anonymous = self.unidentified.update(stamp, found, lit, self._identified_now())
         out = self._report(index, stamp, anonymous)
         if st is not None:
             st.lap("report")

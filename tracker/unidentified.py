@@ -8,10 +8,11 @@ was never read, and the robot existed for the planner only in those frames -- a 
 drove into it). So a detection is *remembered*: it stays an obstacle at the pose where it was
 last seen while its LEDs are still there, that is while some blob not on a learned hot spot lies
 within ``reach`` of it that no track took (a track's blobs are its robot's, and a tracked robot
-still undecoded is a detection of its own), and for ``hold`` seconds after the last such blob
-(a robot picked up takes its LEDs with it). A memory ends early when an identified robot is
-detected within ``explained`` of it (the detection was that robot, now known), and is replaced
-by a new detection within ``merge`` of it.
+still undecoded is a detection of its own) and that blinked lately (the tracker passes only
+those: C's code blinks, a reflection beside a robot picked up does not), and for ``hold``
+seconds after the last such blob (a robot picked up takes its LEDs with it). A memory ends
+early when an identified robot is detected within ``explained`` of it (the detection was that
+robot, now known), and is replaced by a new detection within ``merge`` of it.
 
 A robot seen by R and C alone (F merged with a reflection: no R/F pair at all) is found by the
 tracker as an R-C pair of blobs, C blinking (``Tracker._r_and_c``), and remembered the same way.

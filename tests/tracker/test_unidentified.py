@@ -126,3 +126,42 @@ def test_a_robot_standing_still_beside_a_reflection_stays_an_obstacle(gap, case)
     assert near_rc > 0.005
     if case == "identified":
         assert identified >= 0.9 * frames
+
+
+def test_a_robot_picked_up_beside_a_reflection_is_forgotten():
+    """Campaign episode 149: a robot standing beside a reflection was picked up; the reflection,
+    within reach of the robot's memory and kept from being learned by it, held the memory for
+    25 s, an obstacle on another robot's goal. A memory is held only by a blinking blob (C's
+    code): after the robot leaves it ends within the blink window (2 s) and the hold (1 s), and
+    the reflection is learned."""
+    arena = load_arena()
+    model = CameraModel(arena.camera)
+    codes = generate_codebook(2)
+    cam = SimCamera(model, codes_as_arrays(codes), BIT, seed=3, profile=realistic())
+    pose = _robot_beside_hot_spot(model, cam, 0.0085)
+    trk = Tracker(model, codes, [1, 2], BIT, fps=FPS, exposure=0.008)
+    picked_up = 3.0
+    there, after = 0, []
+    for k in range(int(9 * FPS)):
+        t = k / FPS
+        poses = np.array([pose if t < picked_up else [np.nan] * 3, [np.nan] * 3])
+        frame = cam.capture(poses, t, k)
+        if frame is None:
+            continue
+        out = trk.process(frame)
+        an = out.anonymous
+        near = len(an) > 0 and np.linalg.norm(an[:, :2] - pose[:2], axis=1).min() < 0.05
+        if 1.0 <= t < picked_up:
+            there += int(near)
+        elif t >= picked_up:
+            after.append((t, near))
+    gone = [t for t, near in after if not near]
+    last_near = max([t for t, near in after if near], default=picked_up)
+    spot = cam.render_model.pixels_to_arena(cam._realistic.hot_spot_centres[:1])[0]
+    learned = trk.hot_spots.spots
+    is_learned = bool(len(learned)) and np.linalg.norm(learned - spot, axis=1).min() < 0.005
+    print(f"\nanonymous in {there} frames while there; last anonymous {last_near - picked_up:.2f}"
+          f" s after the pick-up; reflection learned: {is_learned}")  # fmt: skip
+    assert there >= 55  # an obstacle while it stood there (2 s after the first second)
+    assert last_near - picked_up <= 3.2 and gone
+    assert len(learned) and np.linalg.norm(learned - spot, axis=1).min() < 0.005
