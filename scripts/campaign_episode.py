@@ -25,7 +25,7 @@ def main() -> None:
     parser.add_argument("--default", action="store_true", help="the default suite's draw")
     args = parser.parse_args()
     sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "swarmstage" / "backends")]
-    from test_full_loop_campaign import draw_episode, run_episode
+    from test_full_loop_campaign import draw_episode, episode_figures, run_episode
 
     from swarmstage.config import load_robot_type
 
@@ -33,17 +33,7 @@ def main() -> None:
     for index in args.episodes:
         episode = draw_episode(index, campaign=not args.default)
         result, perturbed_at = run_episode(robot, episode)
-        line = {
-            "index": index,
-            "transition": episode.transition,
-            "robots": episode.robots,
-            "contacts": result.contacts,
-            "min_separation_m": result.min_separation,
-            "completed": result.completed,
-            "transition_times_s": [t.time for t in result.transitions],
-            "perturbed_at_s": perturbed_at,
-            "safety": result.extra.get("safety", {}),
-        }
+        line = episode_figures(episode, result, perturbed_at)
         print(json.dumps(line, default=float), flush=True)
 
 

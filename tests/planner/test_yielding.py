@@ -15,8 +15,8 @@ import pytest
 from planner.goals import Goals
 from planner.patterns import disk
 from planner.planner import Planner
-from planner.tracking import wrap_angle
 from planner.yielding import BLOCKED_TICKS, YIELD_SPEED, YIELD_TICKS, MakeWay
+from tests.planner.test_at_rest import _drive
 
 # episode 96 at 9 s (its robots 1, 15, 23, 27, 9, 2, 19, 5, 11, 17, m): the first robot's goal,
 # then the goals of the robots resting around it; 15 and 23 are 0.21 m apart
@@ -47,14 +47,6 @@ class _FixedGoals(Planner):
     def _goals_for_count(self, count: int, fleet: int) -> Goals:
         m = self._fixed.shape[0]
         return Goals(self._fixed.copy(), np.zeros(m, np.int64), np.zeros((m, 3), np.uint8), 0.11)
-
-
-def _drive(pose: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float, sub: int = 10) -> None:
-    h = dt / sub
-    for _ in range(sub):
-        pose[:, 0] += v * np.cos(pose[:, 2] + 0.5 * w * h) * h
-        pose[:, 1] += v * np.sin(pose[:, 2] + 0.5 * w * h) * h
-        pose[:, 2] = wrap_angle(pose[:, 2] + w * h)
 
 
 def _pass_the_gap(epuck, seed: int, heading: float, *, make_way: bool = True, ticks: int = 400):

@@ -171,7 +171,14 @@ def failures_of(result, episode: Episode, perturbed_at: float | None) -> list:
 
 def log_episode(path: str, episode: Episode, result, perturbed_at: float | None) -> None:
     """Append one JSON line with the episode's figures to ``path`` (``CAMPAIGN_LOG``)."""
-    line = {
+    with open(path, "a") as f:
+        f.write(json.dumps(episode_figures(episode, result, perturbed_at), default=float) + "\n")
+
+
+def episode_figures(episode: Episode, result, perturbed_at: float | None) -> dict:
+    """The episode's figures: contacts, minimum separation, transition times, safety counters
+    (a campaign log line; scripts/campaign_episode.py prints the same)."""
+    return {
         "index": episode.index,
         "transition": episode.transition,
         "robots": episode.robots,
@@ -185,8 +192,6 @@ def log_episode(path: str, episode: Episode, result, perturbed_at: float | None)
         "wall_time_s": result.wall_time,
         "safety": result.extra.get("safety", {}),
     }
-    with open(path, "a") as f:
-        f.write(json.dumps(line, default=float) + "\n")
 
 
 @pytest.mark.slow
