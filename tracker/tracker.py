@@ -35,8 +35,6 @@ log = logging.getLogger(__name__)
 # m: a lost robot's LEDs lie within this of its last pose: the LEDs' offsets from the centre
 # (up to ~25 mm) plus how far the track coasted on past where the robot stopped (45 mm seen)
 LOST_ROBOT_REACH = 0.08
-# m: a remembered unidentified robot's LEDs lie within this of where it was detected
-UNIDENTIFIED_REACH = 0.04
 # s: a C LED came back after a frame without it at most this long ago (every codeword lights and
 # darkens C within a period; a 16-bit code at 15 bit/s is 1.07 s)
 C_BLINK_WITHIN = 2.0
@@ -244,9 +242,8 @@ class Tracker:
                 for c in (pairs.c_a, pairs.c_b):
                     robot_end[c[(c >= 0) & ~pairs.hot_end]] = True
             robot_end |= self._near_lost_robots(xy)
-            # and the LEDs of an unidentified robot remembered there (tracker.unidentified;
-            # it stands still: its LEDs are within ~25 mm of where it was detected)
-            robot_end |= self.unidentified.near(xy, UNIDENTIFIED_REACH)
+            # and the LEDs of an unidentified robot remembered there (tracker.unidentified)
+            robot_end |= self.unidentified.near(xy)
             self.hot_spots.update(stamp, xy, ~used, robot_end, self._arena_cov(blobs, ~used))
             if st is not None:
                 st.lap("hot_spots")
@@ -260,15 +257,15 @@ class Tracker:
             st.lap("decode")
         anonymous = None
         if image is not None:
+            free = xy[~(hot | used)]  # blobs no track took, off the hot spots
+            blink = self.hot_spots.blinking(free, stamp, C_BLINK_WITHIN)
             found = self._anonymous(used)
-            found = np.concatenate([found, self._r_and_c(stamp, xy, used | hot, found)])
+            found = np.concatenate([found, self._r_and_c(free, blink, found)])
             # its LEDs are still there: an untaken blob within reach that blinked lately (C's
             # code). A steady one is a reflection: campaign episode 149 had a robot picked up
             # beside a reflection, the reflection (kept unlearned by the memory) kept the
             # memory for 25 s, on another robot's goal
-            lit = xy[~(hot | used)]
-            lit = lit[self.hot_spots.blinking(lit, stamp, C_BLINK_WITHIN)]
-            anonymous = self.unidentified.update(stamp, found, lit, self._identified_now())
+            anonymous = self.unidentified.update(stamp, found, free[blink], self._identified_now())
         out = self._report(index, stamp, anonymous)
         if st is not None:
             st.lap("report")
@@ -291,22 +288,19 @@ class Tracker:
         d = np.linalg.norm(xy[:, None, :] - at[None, :, :], axis=2)
         return d.min(axis=1) < LOST_ROBOT_REACH
 
-    def _r_and_c(
-        self, stamp: float, xy: np.ndarray, taken: np.ndarray, found: np.ndarray
-    ) -> np.ndarray:
-        """(a, 3) robots seen only by their R and C LEDs: two blobs no track took, off the hot
-        spots, ``c_offset`` apart (+- ``c_tolerance``), one of them blinking (tracker.hotspots:
-        C's code; a reflection is steady). F is missing -- merged with a reflection, or
-        occluded -- so no R/F pair is found: a robot standing still from the start with F on a
-        reflection was otherwise never seen at all (tests/tracker/test_unidentified.py). The
+    def _r_and_c(self, pts: np.ndarray, blink: np.ndarray, found: np.ndarray) -> np.ndarray:
+        """(a, 3) robots seen only by their R and C LEDs: two of ``pts`` (m, 2) m (the blobs no
+        track took, off the hot spots), ``c_offset`` apart (+- ``c_tolerance``), one of them
+        blinking (``blink`` (m,) bool, tracker.hotspots: C's code; a reflection is steady).
+        F is missing -- merged with a reflection, or occluded -- so no R/F pair is found: a
+        robot standing still from the start with F on a reflection was otherwise never seen at
+        all (tests/tracker/test_unidentified.py). The
         blinking blob is C: the robot's centre is ``led_spacing / 2`` from R along R->F, which
         is C->R turned by -90 degrees; both readings when both blink. Leaves out those within
         ``birth_clearance`` of ``found`` (a, 3) or of a track seen now."""
         cfg = self.tracks.cfg
-        free = np.flatnonzero(~taken)
-        if free.size < 2:
+        if pts.shape[0] < 2:
             return np.zeros((0, 3))
-        pts = xy[free]
         pairs = cKDTree(pts).query_pairs(cfg.c_offset + cfg.c_tolerance, output_type="ndarray")
         if pairs.shape[0] == 0:
             return np.zeros((0, 3))
@@ -314,7 +308,6 @@ class Tracker:
         pairs = pairs[np.abs(d - cfg.c_offset) <= cfg.c_tolerance]
         if pairs.shape[0] == 0:
             return np.zeros((0, 3))
-        blink = self.hot_spots.blinking(pts, stamp, C_BLINK_WITHIN)
         # (R, C) readings: C is a blinking end
         rc = np.concatenate([pairs[blink[pairs[:, 1]]], pairs[blink[pairs[:, 0]]][:, ::-1]])
         if rc.shape[0] == 0:

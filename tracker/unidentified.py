@@ -35,6 +35,9 @@ class UnidentifiedConfig:
     """How long and where an unidentified robot is remembered (m, s)."""
 
     reach: float = 0.03  # its LEDs lie within this of its centre (<= 25 mm, and the error)
+    # the hot-spot learner leaves blobs this close to a remembered robot alone: it stands
+    # still, its LEDs within ~25 mm of where it was detected, plus the pose's error
+    protect: float = 0.04
     hold: float = 1.0  # kept this long after the last blob within reach
     merge: float = 0.05  # a detection this close to a memory is the same robot
     # an identified robot detected this close to it is that robot: closer than a robot's
@@ -45,6 +48,8 @@ class UnidentifiedConfig:
     def __post_init__(self) -> None:
         if not (self.reach > 0 and self.hold > 0 and self.merge > 0 and self.explained > 0):
             raise ValueError("reach, hold, merge and explained must be > 0")
+        if self.protect < self.reach:
+            raise ValueError("protect must be >= reach (the LEDs that hold a memory)")
         if self.max_memories < 1:
             raise ValueError("max_memories must be >= 1")
 
@@ -63,8 +68,8 @@ class UnidentifiedRobots:
     def __len__(self) -> int:
         return int(self.poses.shape[0])
 
-    def near(self, xy: np.ndarray, reach: float) -> np.ndarray:
-        """(m,) bool: points ``xy`` (m, 2) m within ``reach`` m of a robot that was remembered,
+    def near(self, xy: np.ndarray) -> np.ndarray:
+        """(m,) bool: points ``xy`` (m, 2) m within ``protect`` m of a robot that was remembered,
         not detected, in the last frame (a detected one's LEDs are its track's or its pair's,
         which the hot-spot learner already leaves alone; protecting those too kept a reflection
         beside a robot's path from being learned while the robot, its ID in doubt because of
@@ -75,7 +80,7 @@ class UnidentifiedRobots:
         if at.shape[0] == 0:
             return np.zeros(xy.shape[0], dtype=bool)
         d = np.linalg.norm(xy[:, None, :] - at[None, :, :], axis=2)
-        return d.min(axis=1) < reach
+        return d.min(axis=1) < self.cfg.protect
 
     def update(
         self,

@@ -58,6 +58,8 @@ def test_config_is_validated():
         UnidentifiedConfig(hold=0.0)
     with pytest.raises(ValueError, match="max_memories"):
         UnidentifiedConfig(max_memories=0)
+    with pytest.raises(ValueError, match="protect"):
+        UnidentifiedConfig(reach=0.03, protect=0.02)
 
 
 def _robot_beside_hot_spot(model: CameraModel, cam: SimCamera, gap: float) -> np.ndarray:
