@@ -5,32 +5,43 @@ Two entry points:
 - :func:`assign_goals` (stateless): scipy's ``linear_sum_assignment`` on the dense cost matrix,
   the reference optimum.
 - :class:`WarmAssignment` (stateful, what the planner calls every tick): an exact
-  Jonker-Volgenant shortest-augmenting-path solver (Jonker & Volgenant, Computing 38, 1987)
-  that keeps its column prices (dual variables) and its assignment from one call to the next.
-  None of scipy (``linear_sum_assignment``, ``min_weight_full_bipartite_matching``), ``lap`` or
-  ``lapjv`` accepts a starting solution or starting duals, so the solver is written here, compiled
-  with numba (cached on disk).
+  Jonker-Volgenant shortest-augmenting-path solver (Jonker & Volgenant, Computing 38, 1987) on a
+  sparse candidate graph, with a certificate over all n^2 pairs in O(n log n)
+  (:mod:`planner.sparse_lap`), that keeps its goal prices (dual variables) and its assignment
+  from one call to the next. None of scipy (``linear_sum_assignment``,
+  ``min_weight_full_bipartite_matching``), ``lap`` or ``lapjv`` accepts a starting solution or
+  starting duals, so the solver is written here, compiled with numba (cached on disk).
 
 Exactness. The solver keeps one price v_j per goal; robot i may hold goal j only while j
 minimises c_ij - v_j over all goals (c_ij the squared distance), which with u_i = min_j (c_ij -
 v_j) is dual feasibility plus complementary slackness: an assignment that every robot holds this
-way is optimal (linear-programming duality). Every call ends with that certificate checked over
-the full dense cost, O(n^2); should it fail beyond round-off the call falls back to scipy.
+way is optimal (linear-programming duality). The augmenting paths only look at each robot's
+candidate goals; every call ends with the certificate over *all* goals (a power-distance
+nearest-goal search per robot, :class:`planner.sparse_lap.PowerIndex`; a plain scan below
+_DENSE_MAX robots). A robot that prefers a goal outside its candidates gets its best goals as
+candidates and is re-inserted, until the certificate holds (pricing rounds, usually 1-3); should
+that fail (it cannot: the candidates always hold a perfect matching) the call falls back to
+scipy. :func:`dense_violation` checks the same certificate over the dense n^2 cost (a reference
+for tests and benchmarks).
 
 Warm start. When the goals are those of the previous call (same count, same positions), the
 previous prices and assignment are kept. Between ticks the robots move ~1 cm: the previous
 assignment usually stays optimal, but its prices do not (a price vector of JV is a vertex of the
 dual polytope, tight on ~n edges, and the crowd's motion shifts the whole dual a little every
 tick: a third of the robots violate it after one tick). So the prices start from the previous
-ones plus 0.9 times their last change (the dual drifts steadily), and are then repaired on a
-sparse candidate graph (each goal's K nearest goals, fixed while the goals are): a
-label-correcting shortest-path pass on the goal graph, O(K) per goal scanned, that lowers prices
-as little as possible and finds the negative cycles where the previous assignment stopped being
-optimal (their robots are freed). Then the dense certificate over all n^2 pairs; a robot that
-still prefers a goal outside its candidates is freed too, and the free robots are re-inserted by
-dense shortest augmenting paths, which are short because the prices are nearly right. When the
-goals (or their number) change, the solve is cold: column reduction, reduction transfer, two
-passes of augmenting row reduction, then augmenting paths, as in LAPJV.
+ones plus 0.9 times their last change (the dual drifts steadily), and are then repaired on the
+goal graph (each goal's K nearest goals, fixed while the goals are): a label-correcting
+shortest-path pass, O(K) per goal scanned, that lowers prices as little as possible and frees
+the robots on the negative cycles it finds (where the previous assignment stopped being
+optimal). The candidates of robot i are its previous goal and that goal's K neighbours; then the
+pricing rounds.
+
+Cold start (new goals or a new count; the first tick of a step). Multiscale: the robots and the
+goals are cut into groups of four along a Hilbert curve, the groups' centroids assigned first
+(recursively, down to _COARSE_MIN), and every goal's starting price is the c-transform of the
+coarse robots' duals; each robot's candidates are goal i (the identity: a perfect matching) and
+its _COLD_CANDIDATES best goals at those prices; a greedy pass, the augmenting paths, the
+rounds. At 10,000 robots a cold solve takes ~1 s CPU (the dense LAPJV it replaces: ~190 s).
 
 Ties. Where the previous tick's assignment is still optimal it is kept: the difference between
 the new and the previous assignment splits into disjoint cycles of robots, and every cycle on
@@ -49,12 +60,23 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
+from planner import sparse_lap
+
+# the squared distance and the binary heap of the augmenting-path kernels, one copy for both
+from planner.sparse_lap import _c, _heap_pop, _heap_push
+
 # Relative round-off allowed in the optimality certificate (against the largest |c - v|) and
 # in the tie-keeping cycle test (against the cycle's cost).
 _CERTIFICATE_TOL = 1e-13
 _TIE_TOL = 1e-12
-_ARR_PASSES = 2  # augmenting row reduction passes of a cold solve (as in LAPJV)
 _CANDIDATES = 16  # goals a warm repricing considers per robot: its goal's nearest goals
+_COLD_CANDIDATES = 16  # a cold solve's first candidates per robot: its best at the start prices
+_ADD = 8  # candidates a pricing round adds to a robot the certificate finds preferring another
+_ROOM = 16  # spare candidate slots per robot before the candidate table grows
+_MAX_ROUNDS = 200  # pricing rounds before falling back to scipy (a few suffice)
+_DENSE_MAX = 1500  # up to this many robots the certificate scans every goal (no quadtree)
+_COARSE_MIN = 1000  # a cold solve of more robots starts from a coarser problem's prices ...
+_COARSE_FACTOR = 4  # ... with this many times fewer robots and goals
 # A warm solve starts from the previous prices plus this multiple of their last change: the
 # crowd moves steadily, so its dual drifts steadily. The repricing only lowers prices, so a
 # factor >= 1 feeds back (an over-predicted fall is never undone) and < 1 lets the drift die
@@ -62,6 +84,11 @@ _CANDIDATES = 16  # goals a warm repricing considers per robot: its goal's neare
 # 2630 (0), 1660 (0.8), 780 (0.9), 420 (1.0), 2560 (1.5); robots at rest afterwards: 245 (0),
 # 13 (0.9), 208 (1.0, the drift never decays).
 _PRICE_EXTRAPOLATION = 0.9
+# The warm repricing's negative-cycle search walks at most this many predecessors up from a
+# goal, and frees the robot of a goal scanned more than _RESCANS times (either is only a
+# matter of speed: a freed robot is re-inserted by an augmenting path)
+_CYCLE_WALK = 24
+_RESCANS = 2
 
 
 def assign_goals(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -77,6 +104,30 @@ def assign_goals(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
     if n == 0:
         return np.zeros(0, dtype=np.int64)
     return _scipy_assignment(p, g)
+
+
+def dense_violation(
+    positions: np.ndarray, goals: np.ndarray, goal_index: np.ndarray, prices: np.ndarray
+) -> float:
+    """The optimality certificate checked over all n^2 pairs, O(n^2) (a reference for the
+    solver's own O(n log n) one): the largest violation, m^2, of dual feasibility with
+    complementary slackness, max over i, j of (c(i, x_i) - v(x_i)) - (c_ij - v_j). 0 (to
+    round-off) proves the assignment optimal: its cost is within n times the violation of the
+    least. positions, goals (n, 2) m; goal_index (n,) a permutation; prices (n,) m^2."""
+    p, g = _checked(positions, goals)
+    origin = g.mean(axis=0)
+    second = np.empty(p.shape[0])
+    return float(
+        _margins(
+            np.ascontiguousarray(p[:, 0] - origin[0]),
+            np.ascontiguousarray(p[:, 1] - origin[1]),
+            np.ascontiguousarray(g[:, 0] - origin[0]),
+            np.ascontiguousarray(g[:, 1] - origin[1]),
+            np.ascontiguousarray(goal_index, np.int64),
+            np.ascontiguousarray(prices, np.float64),
+            second,
+        )
+    )
 
 
 def assignment_cost(positions: np.ndarray, goals: np.ndarray, goal_index: np.ndarray) -> float:
@@ -99,6 +150,8 @@ class SolveStats:
     changed:   robots whose goal differs from the previous call's (0 on a cold solve)
     violation: the certificate's largest reduced-cost violation, m^2 (round-off only)
     fallback:  the certificate failed and scipy's assignment was returned instead
+    rounds:    pricing rounds (augment, certify over all pairs; 1 when the first holds)
+    edges:     candidate pairs (robot, goal) at the end
     """
 
     cold: bool
@@ -110,6 +163,8 @@ class SolveStats:
     changed: int
     violation: float
     fallback: bool
+    rounds: int = 0
+    edges: int = 0
 
 
 class WarmAssignment:
@@ -128,6 +183,12 @@ class WarmAssignment:
         self._drift: np.ndarray | None = None  # (n,) last warm tick's price change, m^2
         self.stats: SolveStats | None = None
 
+    @property
+    def prices(self) -> np.ndarray | None:
+        """(n,) float64 the last solve's goal prices (dual variables), m^2, or None: the
+        certificate's v (:func:`dense_violation`)."""
+        return None if self._v is None else self._v.copy()
+
     def reset(self) -> None:
         """Forget the previous solution: the next solve is cold."""
         self._goals = self._x = self._v = self._nbr = self._drift = None
@@ -142,25 +203,20 @@ class WarmAssignment:
             self.stats = SolveStats(True, 0, 0, 0, 0, 0, 0, 0.0, False)
             return np.zeros(0, dtype=np.int64)
         # the cost is translation invariant: centre the coordinates on the goals so that the
-        # certificate's expanded form |p|^2 + |g|^2 - 2 p.g loses no digits far from the origin
+        # lifted distances |p|^2 + |g|^2 + ... of the certificate lose no digits
         origin = g.mean(axis=0)
-        px, py = (
-            np.ascontiguousarray(p[:, 0] - origin[0]),
-            np.ascontiguousarray(p[:, 1] - origin[1]),
-        )
-        gx, gy = (
-            np.ascontiguousarray(g[:, 0] - origin[0]),
-            np.ascontiguousarray(g[:, 1] - origin[1]),
-        )
+        px = np.ascontiguousarray(p[:, 0] - origin[0])
+        py = np.ascontiguousarray(p[:, 1] - origin[1])
+        gx = np.ascontiguousarray(g[:, 0] - origin[0])
+        gy = np.ascontiguousarray(g[:, 1] - origin[1])
         warm = (
             self._goals is not None
             and self._goals.shape == g.shape
             and np.array_equal(self._goals, g)
         )
-        kept = changed = 0
-        second = np.empty(n)
+        kept = changed = reprice = 0
         if warm:
-            assert self._x is not None and self._v is not None
+            assert self._x is not None and self._v is not None and self._nbr is not None
             prev = self._x
             x, v0 = prev.copy(), self._v.copy()
             v = v0.copy()
@@ -168,22 +224,19 @@ class WarmAssignment:
                 v += _PRICE_EXTRAPOLATION * self._drift
             y = np.empty(n, np.int64)
             y[x] = np.arange(n, dtype=np.int64)
-            assert self._nbr is not None
-            tol = _CERTIFICATE_TOL * _cost_scale(px, py, gx, gy, x, v)
-            violation, reprice, freed, scans = _jv_warm(
-                px, py, gx, gy, x, y, v, self._nbr, second, tol
-            )
-            paths = freed
+            # candidates: the previous goal (a perfect matching) and its goal's neighbours
+            k = self._nbr.shape[1]
+            adj = np.empty((n, _ROOM + 1 + k), np.int64)
+            adj[:, 0] = prev
+            adj[:, 1 : 1 + k] = self._nbr[prev]
+            deg = np.full(n, 1 + k, np.int64)
+            reprice = _sparse_reprice(px, py, gx, gy, x, y, v, self._nbr)
+            run = _sparse_solve(px, py, gx, gy, x, y, v, adj, deg)
         else:
             prev = None
-            x = np.full(n, -1, np.int64)
-            y = np.full(n, -1, np.int64)
-            v = np.zeros(n)
-            freed, paths, scans = _jv_cold(px, py, gx, gy, x, y, v)
-            reprice = 0
-            violation = _margins(px, py, gx, gy, x, v, second)
-        scale = _cost_scale(px, py, gx, gy, x, v)
-        fallback = not violation <= _CERTIFICATE_TOL * scale
+            x, y, v, run = _cold_solve(px, py, gx, gy)
+        freed, paths, scans, rounds, edges, violation, tol, stuck = run
+        fallback = stuck > 0 or not violation <= tol
         if fallback:
             x = _scipy_assignment(p, g)
             self.reset()
@@ -194,7 +247,7 @@ class WarmAssignment:
             if not warm:
                 self._nbr = _candidates(g)
             v = v - v.mean()  # only differences matter; keep the prices near zero
-            self._drift = v - v0 if warm else None
+            self._drift = v - (v0 - v0.mean()) if warm else None
             self._goals = g.copy()
             self._x = x
             self._v = v
@@ -208,8 +261,125 @@ class WarmAssignment:
             changed,
             float(violation),
             fallback,
+            rounds,
+            edges,
         )
         return x.copy()
+
+
+# --------------------------------------------------------------------------------------------
+# The sparse solve (planner.sparse_lap) and its multiscale cold start
+
+_Run = tuple[int, int, int, int, int, float, float, int]
+
+
+def _cold_solve(
+    px: np.ndarray, py: np.ndarray, gx: np.ndarray, gy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Run]:
+    """A solve from scratch: (x, y, v, run figures of :func:`_sparse_solve`).
+
+    The starting prices come from a coarser problem (multiscale): above _COARSE_MIN robots,
+    the robots and the goals are each cut into groups of _COARSE_FACTOR consecutive ones along a
+    Hilbert curve (compact clusters of equal mass), the groups' centroids are assigned first (by
+    this same function), and every goal's price is then the c-transform of the coarse robots'
+    duals u, v_j = min_C (|g_j - P_C|^2 - u_C) over the robot groups (a power-distance query):
+    the coarse problem has the fine one's large-scale shape and density (where the crowd must
+    travel, and the random fluctuations of where the goals are), so these prices carry it, and
+    the fine solve only repairs the local detail. At the coarsest level, the
+    Gaussian map's prices (:func:`planner.sparse_lap.affine_prices`). The candidates: goal i
+    (the identity: a perfect matching) and the _COLD_CANDIDATES best goals at those prices."""
+    n = px.shape[0]
+    if n > _COARSE_MIN:
+        f = _COARSE_FACTOR
+        m = n // f
+        ro = sparse_lap.hilbert_order(px, py)[: m * f]
+        go = sparse_lap.hilbert_order(gx, gy)[: m * f]
+        cx, cy = px[ro].reshape(m, f).mean(axis=1), py[ro].reshape(m, f).mean(axis=1)
+        dx, dy = gx[go].reshape(m, f).mean(axis=1), gy[go].reshape(m, f).mean(axis=1)
+        xs, _, vs, _ = _cold_solve(cx, cy, dx, dy)
+        u = (cx - dx[xs]) ** 2 + (cy - dy[xs]) ** 2 - vs[xs]
+        # the c-transform: every goal's price from the coarse robots' duals
+        near = sparse_lap.power_nearest(gx, gy, cx, cy, u, 1)[:, 0]
+        v = (gx - cx[near]) ** 2 + (gy - cy[near]) ** 2 - u[near]
+    else:
+        v = sparse_lap.affine_prices(np.column_stack([px, py]), np.column_stack([gx, gy]))
+    x = np.full(n, -1, np.int64)
+    y = np.full(n, -1, np.int64)
+    k = min(_COLD_CANDIDATES, n)
+    adj = np.empty((n, _ROOM + 1 + k), np.int64)
+    adj[:, 0] = np.arange(n)
+    adj[:, 1 : 1 + k] = sparse_lap.power_nearest(px, py, gx, gy, v, k)
+    deg = np.full(n, 1 + k, np.int64)
+    sparse_lap.greedy(px, py, gx, gy, x, y, v, adj, deg)
+    run = _sparse_solve(px, py, gx, gy, x, y, v, adj, deg)
+    return x, y, v, run
+
+
+def _sparse_solve(
+    px: np.ndarray,
+    py: np.ndarray,
+    gx: np.ndarray,
+    gy: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    v: np.ndarray,
+    adj: np.ndarray,
+    deg: np.ndarray,
+) -> _Run:
+    """Pricing rounds (planner.sparse_lap) from a partial assignment x / y (n,), prices v and
+    candidates adj / deg, all updated in place: free the robots whose goal is not their best
+    candidate, insert the free robots by sparse augmenting paths, certify over all goals; a
+    robot the certificate finds preferring another goal gets its _ADD best goals as candidates
+    and is freed; repeat. The first certificate checks every robot; later ones only the robots
+    whose goal or its price changed (prices only fall during the augmentations, so no other
+    robot can have lost its certificate). Returns (freed, paths, scans, rounds, edges,
+    violation m^2, tolerance m^2, robots without a path)."""
+    n = px.shape[0]
+    tol = _CERTIFICATE_TOL * sparse_lap.certificate_scale(px, py, gx, gy, x, v)
+    freed = int(np.count_nonzero(x < 0))
+    freed += sparse_lap.free_infeasible(px, py, gx, gy, x, y, v, adj, deg, tol)
+    paths = scans = rounds = stuck = 0
+    violators = np.empty(n, np.int64)
+    violation = 0.0  # the largest reduced-cost violation of the robots certified
+    rows = np.arange(n)  # robots to certify
+    built: sparse_lap.PowerIndex | sparse_lap.DenseIndex | None = None
+    built_v = v
+    while rounds < _MAX_ROUNDS:
+        rounds += 1
+        paths += int(np.count_nonzero(x < 0))
+        x0, v0 = x.copy(), v.copy()
+        s, stuck = sparse_lap.augment_all(px, py, gx, gy, x, y, v, adj, deg)
+        scans += s
+        if stuck:
+            break  # cannot happen (the candidates hold a perfect matching): the caller falls back
+        if rounds > 1:
+            rows = np.flatnonzero((x != x0) | (v[x] != v0[x]) | (x0 < 0))
+        tol = _CERTIFICATE_TOL * sparse_lap.certificate_scale(px, py, gx, gy, x, v)
+        # later rounds reuse the first round's index: the prices have only fallen since
+        index = None if rounds == 1 or built is None else built.lowered(v, built_v)
+        if index is None:
+            index = (sparse_lap.DenseIndex if n <= _DENSE_MAX else sparse_lap.PowerIndex)(
+                px, py, gx, gy, v
+            )
+            built, built_v = index, v.copy()
+        best = index.query(rows, 1, x[rows])[:, 0]
+        count, worst = sparse_lap.check(
+            px[rows], py[rows], gx, gy, x[rows], v, best, tol, violators
+        )
+        violation = max(violation, worst)
+        if count == 0:
+            break
+        bad = rows[violators[:count]]
+        # the violators' few best goals at the current prices become candidates
+        more = index.query(bad, min(_ADD, gx.shape[0]))
+        if int(deg.max()) + more.shape[1] > adj.shape[1]:
+            adj = np.concatenate([adj, np.empty((n, adj.shape[1]), np.int64)], axis=1)
+        sparse_lap.add_candidates(adj, deg, bad, more)
+        sparse_lap.free_rows(x, y, bad)
+        freed += count
+    if stuck or count:
+        violation = np.inf
+    return freed, paths, scans, rounds, int(deg.sum()), float(violation), float(tol), int(stuck)
 
 
 # --------------------------------------------------------------------------------------------
@@ -257,88 +427,6 @@ def _scipy_assignment(p: np.ndarray, g: np.ndarray) -> np.ndarray:
 # (-1: none), v[j] goal j's price. Invariant: every assigned robot's goal minimises c(i, .) - v.
 
 
-@numba.njit(cache=True, inline="always")
-def _c(px, py, gx, gy, i, j):
-    dx = px[i] - gx[j]
-    dy = py[i] - gy[j]
-    return dx * dx + dy * dy
-
-
-@numba.njit(cache=True)
-def _jv_warm(px, py, gx, gy, x, y, v, nbr, second, tol):
-    """A warm solve from the previous assignment x and prices v (module docstring).
-
-    1. Reprice on the candidate graph (:func:`_sparse_reprice`): lower prices so that every
-       robot's goal is again its best among its goal's nbr (n, K) candidates; free the robots
-       on negative cycles (where the previous assignment stopped being optimal).
-    2. Certify over the full dense cost (:func:`_margins`); robots that still prefer another
-       goal (one outside the candidates) by more than the round-off ``tol`` (m^2) are freed
-       too, and every free robot is re-inserted by a dense augmenting path; then the result is
-       certified again.
-    Returns (largest violation, goals scanned by the repricing, robots freed, path scans).
-    """
-    n = px.shape[0]
-    reprice_scans = _sparse_reprice(px, py, gx, gy, x, y, v, nbr)
-    worst = _margins(px, py, gx, gy, x, v, second)
-    nfree = 0
-    scans = 0
-    if worst > tol or np.any(x < 0):
-        free = np.empty(n, np.int64)
-        for i in range(n):
-            if x[i] < 0 or second[i] < -tol:
-                free[nfree] = i
-                nfree += 1
-        for k in range(nfree):
-            i = free[k]
-            if x[i] >= 0:
-                y[x[i]] = -1
-                x[i] = -1
-        scans = _augment_all(px, py, gx, gy, x, y, v, free[:nfree])
-        worst = _margins(px, py, gx, gy, x, v, second)
-    return worst, reprice_scans, nfree, scans
-
-
-@numba.njit(cache=True, inline="always")
-def _heap_push(keys, vals, size, key, val):
-    """Push (key, val) on the binary min-heap keys[:size], vals[:size]; returns the new size."""
-    k = size
-    while k > 0:
-        p = (k - 1) >> 1
-        if keys[p] <= key:
-            break
-        keys[k] = keys[p]
-        vals[k] = vals[p]
-        k = p
-    keys[k] = key
-    vals[k] = val
-    return size + 1
-
-
-@numba.njit(cache=True, inline="always")
-def _heap_pop(keys, vals, size):
-    """Pop the least (key, val) of the heap; returns (key, val, new size)."""
-    key = keys[0]
-    val = vals[0]
-    size -= 1
-    last = keys[size]
-    last_val = vals[size]
-    k = 0
-    while True:
-        c = 2 * k + 1
-        if c >= size:
-            break
-        if c + 1 < size and keys[c + 1] < keys[c]:
-            c += 1
-        if last <= keys[c]:
-            break
-        keys[k] = keys[c]
-        vals[k] = vals[c]
-        k = c
-    keys[k] = last
-    vals[k] = last_val
-    return key, val, size
-
-
 @numba.njit(cache=True)
 def _sparse_reprice(px, py, gx, gy, x, y, v, nbr):
     """Lower prices so that every robot's goal x_i minimises c(i, l) - v_l again over the
@@ -355,12 +443,13 @@ def _sparse_reprice(px, py, gx, gy, x, y, v, nbr):
     negative cycle: moving its robots one goal along it would lower the total cost, so the
     previous assignment is no longer optimal there; its robots are freed (x = -1, for the
     augmenting paths) and their rows drop out. O(K) per scan; whatever the candidates miss,
-    the dense certificate finds. Returns the goals scanned."""
+    the certificate finds. Returns the goals scanned."""
     n = px.shape[0]
     k_nb = nbr.shape[1]
     d = np.zeros(n)
     pred = np.full(n, -1, np.int64)
     scanned = np.zeros(n, np.bool_)
+    times = np.zeros(n, np.int64)
     cap = 4 * n * k_nb + n  # pushes beyond it are dropped: the certificate catches the rest
     keys = np.empty(cap)
     vals = np.empty(cap, np.int64)
@@ -388,6 +477,13 @@ def _sparse_reprice(px, py, gx, gy, x, y, v, nbr):
         if k < 0:
             continue  # its robot was freed on a negative cycle
         scans += 1
+        times[j] += 1
+        if times[j] > _RESCANS:
+            # lowered again and again: on a negative cycle too long to walk, or behind one;
+            # freeing its robot is always safe (the augmenting paths re-insert it)
+            x[k] = -1
+            y[j] = -1
+            continue
         scanned[j] = True
         base = _c(px, py, gx, gy, k, j) - v[j] - d[j]
         for t in range(k_nb):
@@ -398,7 +494,7 @@ def _sparse_reprice(px, py, gx, gy, x, y, v, nbr):
                     # l scanned before: if it is an ancestor of j, j -> l closes a cycle
                     p = pred[j]
                     steps = 0
-                    while p >= 0 and p != l and steps < n:
+                    while p >= 0 and p != l and steps < _CYCLE_WALK:
                         p = pred[p]
                         steps += 1
                     if p == l:
@@ -421,221 +517,6 @@ def _sparse_reprice(px, py, gx, gy, x, y, v, nbr):
     for j in range(n):
         v[j] += d[j]
     return scans
-
-
-@numba.njit(cache=True)
-def _jv_cold(px, py, gx, gy, x, y, v):
-    """LAPJV from scratch: column reduction, reduction transfer, augmenting row reduction,
-    augmenting paths. Returns how many robots were left for the augmenting paths."""
-    n = px.shape[0]
-    matches = np.zeros(n, np.int64)
-    # column reduction: each goal's price is its least cost; it goes to that robot if free
-    for j in range(n - 1, -1, -1):
-        best = np.inf
-        imin = 0
-        for i in range(n):
-            h = _c(px, py, gx, gy, i, j)
-            if h < best:
-                best = h
-                imin = i
-        v[j] = best
-        matches[imin] += 1
-        if matches[imin] == 1:
-            x[imin] = j
-            y[j] = imin
-        elif v[j] < v[x[imin]]:
-            j1 = x[imin]
-            x[imin] = j
-            y[j] = imin
-            y[j1] = -1
-        else:
-            y[j] = -1
-    # reduction transfer: a robot that took exactly one goal lowers that goal's price to its
-    # second-best reduced cost (the goal stays its best choice)
-    free = np.empty(n, np.int64)
-    nfree = 0
-    for i in range(n):
-        if matches[i] == 0:
-            free[nfree] = i
-            nfree += 1
-        elif matches[i] == 1:
-            j1 = x[i]
-            u = _c(px, py, gx, gy, i, j1) - v[j1]
-            best = np.inf
-            for j in range(n):
-                if j != j1:
-                    h = _c(px, py, gx, gy, i, j) - v[j]
-                    if h < best:
-                        best = h
-            if best < np.inf:  # n == 1 has no second goal
-                v[j1] -= best - u
-    _row_reduction(px, py, gx, gy, x, y, v, free, nfree, _ARR_PASSES)
-    count = 0
-    for i in range(n):
-        if x[i] < 0:
-            free[count] = i
-            count += 1
-    scans = _augment_all(px, py, gx, gy, x, y, v, free[:count])
-    return count, count, scans
-
-
-@numba.njit(cache=True)
-def _row_reduction(px, py, gx, gy, x, y, v, free, nfree, passes):
-    """Augmenting row reduction (LAPJV) of the free robots free[:nfree]: a free robot takes its
-    best goal, lowering that goal's price to its second-best reduced cost; the robot it
-    displaces is processed next. The steps are capped (4 n) so that near-ties cannot make it
-    crawl. Robots left free have x = -1."""
-    n = px.shape[0]
-    steps = 0
-    for _ in range(passes):
-        k = 0
-        prev_free = nfree
-        nfree = 0
-        while k < prev_free and steps <= 4 * n:
-            i = free[k]
-            k += 1
-            steps += 1
-            umin = np.inf
-            usub = np.inf
-            j1 = 0
-            j2 = 0
-            for j in range(n):
-                h = _c(px, py, gx, gy, i, j) - v[j]
-                if h < usub:
-                    if h >= umin:
-                        usub = h
-                        j2 = j
-                    else:
-                        usub = umin
-                        umin = h
-                        j2 = j1
-                        j1 = j
-            i0 = y[j1]
-            if umin < usub:
-                v[j1] -= usub - umin
-            elif i0 >= 0:
-                j1 = j2
-                i0 = y[j2]
-            x[i] = j1
-            y[j1] = i
-            if i0 >= 0:
-                x[i0] = -1
-                if umin < usub:
-                    k -= 1
-                    free[k] = i0
-                else:
-                    free[nfree] = i0
-                    nfree += 1
-
-
-@numba.njit(cache=True)
-def _augment_all(px, py, gx, gy, x, y, v, free):
-    n = px.shape[0]
-    pred = np.empty(n, np.int64)
-    cols = np.empty(n, np.int64)
-    qx = np.empty(n)
-    qy = np.empty(n)
-    qv = np.empty(n)
-    qd = np.empty(n)
-    qp = np.empty(n, np.int64)
-    qr = np.empty(n, np.int64)
-    scans = 0
-    for k in range(free.shape[0]):
-        scans += _augment(free[k], px, py, gx, gy, x, y, v, pred, cols, qx, qy, qv, qd, qp, qr)
-    return scans
-
-
-@numba.njit(cache=True, inline="always")
-def _swap(cols, qx, qy, qv, qd, qp, qr, a, b):
-    cols[a], cols[b] = cols[b], cols[a]
-    qx[a], qx[b] = qx[b], qx[a]
-    qy[a], qy[b] = qy[b], qy[a]
-    qv[a], qv[b] = qv[b], qv[a]
-    qd[a], qd[b] = qd[b], qd[a]
-    qp[a], qp[b] = qp[b], qp[a]
-    qr[a], qr[b] = qr[b], qr[a]
-
-
-@numba.njit(cache=True)
-def _augment(f, px, py, gx, gy, x, y, v, pred, cols, qx, qy, qv, qd, qp, qr):
-    """Dijkstra on reduced costs from free robot f to the nearest free goal, then the prices
-    of the goals reached update and the path flips (JV's augmentation step).
-
-    The goals are kept in scan order: slot k holds goal cols[k] with its position (qx, qy),
-    price qv, distance label qd, predecessor robot qp and robot qr (-1: free), so that every
-    row scan reads contiguous memory; slots [:low] are done, [low:up] at the current least
-    distance dmin, [up:] the rest. Returns the rows scanned."""
-    n = px.shape[0]
-    pxf = px[f]
-    pyf = py[f]
-    for j in range(n):
-        dx = pxf - gx[j]
-        dy = pyf - gy[j]
-        qd[j] = dx * dx + dy * dy - v[j]
-        qp[j] = f
-        cols[j] = j
-        qx[j] = gx[j]
-        qy[j] = gy[j]
-        qv[j] = v[j]
-        qr[j] = y[j]
-    low = 0
-    up = 0
-    last = 0
-    dmin = 0.0
-    end = -1
-    while end < 0:
-        if up == low:
-            last = low
-            dmin = qd[up]
-            up += 1
-            for k in range(up, n):
-                h = qd[k]
-                if h <= dmin:
-                    if h < dmin:
-                        up = low
-                        dmin = h
-                    _swap(cols, qx, qy, qv, qd, qp, qr, k, up)
-                    up += 1
-            for k in range(low, up):
-                if qr[k] < 0:
-                    end = k
-                    break
-            if end >= 0:
-                break
-        i = qr[low]
-        dx = px[i] - qx[low]
-        dy = py[i] - qy[low]
-        u1 = dx * dx + dy * dy - qv[low] - dmin
-        low += 1
-        pxi = px[i]
-        pyi = py[i]
-        for k in range(up, n):
-            dx = pxi - qx[k]
-            dy = pyi - qy[k]
-            h = dx * dx + dy * dy - qv[k] - u1
-            if h < qd[k]:
-                qp[k] = i
-                qd[k] = h
-                if h == dmin:
-                    if qr[k] < 0:
-                        end = k
-                        break
-                    _swap(cols, qx, qy, qv, qd, qp, qr, k, up)
-                    up += 1
-    for k in range(last):
-        v[cols[k]] += qd[k] - dmin
-    for k in range(n):
-        pred[cols[k]] = qp[k]
-    j = cols[end]
-    while True:
-        i = pred[j]
-        y[j] = i
-        j1 = j
-        j = x[i]
-        x[i] = j1
-        if i == f:
-            break
-    return low
 
 
 @numba.njit(cache=True)
@@ -692,23 +573,6 @@ def _margins(px, py, gx, gy, x, v, second):
         if -second[i] > worst:
             worst = -second[i]
     return worst
-
-
-@numba.njit(cache=True)
-def _cost_scale(px, py, gx, gy, x, v):
-    """The magnitude of the terms of the reduced costs, m^2, for the certificate's round-off
-    tolerance (the expanded form of :func:`_margins` adds |p|^2 and |g|^2)."""
-    n = px.shape[0]
-    big = 1e-300
-    for i in range(n):
-        k = x[i]
-        if k < 0:
-            continue
-        h = abs(_c(px, py, gx, gy, i, k)) + abs(v[k])
-        h += px[i] * px[i] + py[i] * py[i] + gx[k] * gx[k] + gy[k] * gy[k]
-        if h > big:
-            big = h
-    return big
 
 
 @numba.njit(cache=True)

@@ -95,6 +95,10 @@ SETTLE_DISTANCE = 0.02  # m: robots this close to their goal (the show runner's 
 SETTLE_TRACKING_ERROR = 0.002  # m: the tracking error the settling law spends near a goal, at
 # most eps_i: half the hold radius, so a robot cannot orbit its goal outside the hold (with the
 # whole eps_i = 1 cm a robot 4-7 mm off circled it at 5 mm/s instead of arriving)
+SMOOTH_TRACKING_ERROR = 0.004  # m: the most a driving robot's slowed turn spends (of eps_i).
+# Spending the whole eps_i (1 cm) slowed every turn below 27 deg at full speed (more at lower
+# speeds): the 50-robot paper show's worst transition went from 1.49-1.54 x its bound to
+# 1.78-2.64 (issue 17); 4 mm still turns a 3 deg heading noise at 0.12 m/s at 0.04 rad/s
 SETTLE_DIRECTION_HYSTERESIS = np.pi / 6  # rad: a settling robot reverses its driving direction
 # only when the other end faces v_cf this much better (|theta| then stays <= 105 deg)
 

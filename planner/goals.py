@@ -9,12 +9,13 @@
 2. **Filled patterns**: weighted Lloyd iteration (centroidal Voronoi tessellation) with density
    1 inside the pattern and exp(-(d / sigma)^2) at distance d outside (sigma = 0.1 s, cut at
    3 sigma), over the pattern's convex enclosing region. The Voronoi cells are evaluated on a
-   quadrature grid (64 points per goal up to 100 goals, 40 beyond, at least 2048): nearest
-   generator by cKDTree, weighted centroids by bincount. Starts are seeded samples inside the
-   pattern spread by best-candidate sampling; below 200 goals min(8, 400 // goals) starts run
-   30 steps each and the one whose closest two goals are farthest apart goes on (up to 60
-   steps, over-relaxed by 1.6, until no goal moves more than 1e-3 s), then 15 plain steps on a
-   2.5x finer grid. Goals that end outside are snapped to the nearest point 0.02 s inside.
+   quadrature grid (64 points per goal up to 100 goals, 40 beyond, 24 from 2000 goals in a
+   pattern on, at least 2048): nearest generator by cKDTree, weighted centroids by bincount.
+   Starts are seeded samples inside the pattern spread by best-candidate sampling; below 200
+   goals min(8, 400 // goals) starts run 30 steps each and the one whose closest two goals are
+   farthest apart goes on (up to 60 steps, over-relaxed by 1.6, until no goal moves more than
+   1e-3 s), then 15 plain steps on a 2.5x finer grid. Goals that end outside are snapped to
+   the nearest point 0.02 s inside.
 3. **Lines** are placed by arc length (the exact 1-D CVT): the midpoints of n equal arcs of an
    open line, n equally spaced points (from the first point on) along a closed one.
 
@@ -51,6 +52,8 @@ HEX = math.sqrt(3.0) / 2.0  # hexagonal cell area / spacing^2
 _POINTS_PER_GOAL = 40  # quadrature points per goal in the Lloyd iteration
 _POINTS_PER_GOAL_FEW = 64  # ... for up to _FEW goals, where it is cheap
 _FEW = 100
+_POINTS_PER_GOAL_MANY = 24  # ... and for _MANY goals or more in a pattern (grid ~s / 4.5)
+_MANY = 2000
 _MIN_POINTS = 2048  # quadrature points per pattern at least (few goals, fine shapes)
 _START_ITERATIONS = 30  # Lloyd steps per start before choosing the best start
 _START_TOLERANCE = 5e-3
@@ -415,7 +418,13 @@ def _lloyd(p: Pattern, count: int, rng: np.random.Generator) -> np.ndarray:
     geom = p.geometry
     area = geom.area
     s = math.sqrt(area / (HEX * count))
-    per_goal = _POINTS_PER_GOAL_FEW if count <= _FEW else _POINTS_PER_GOAL
+    per_goal = (
+        _POINTS_PER_GOAL_FEW
+        if count <= _FEW
+        else _POINTS_PER_GOAL_MANY
+        if count >= _MANY
+        else _POINTS_PER_GOAL
+    )
     h = math.sqrt(area / max(per_goal * count, _MIN_POINTS))
     sigma = _SIGMA * s
     reach = 3.0 * sigma
@@ -430,7 +439,9 @@ def _lloyd(p: Pattern, count: int, rng: np.random.Generator) -> np.ndarray:
         gen = _lattice_start(geom, count, s, pts[inside], rng)
         gen = _iterate(gen, pts, weight, _LATTICE_ITERATIONS, _TOLERANCE * s, _RELAX)
         edge = shapely.get_coordinates(shapely.segmentize(geom.boundary, 0.25 * h))
-        spots = np.vstack([pts[inside], edge])
+        # hole candidates: every third quadrature point (h is ~s / 6: holes, ~s wide, stay
+        # found) and the boundary samples; a k-d tree query of each per round
+        spots = np.vstack([pts[inside][::3], edge])
         for _ in range(_HOLE_ROUNDS):
             moved = _fill_holes(gen, spots, _HOLE_COVER * math.sqrt(area / count), s)
             if not moved:
@@ -615,20 +626,50 @@ def _lattice_start(
 def _fill_holes(gen: np.ndarray, spots: np.ndarray, radius: float, spacing: float) -> int:
     """Move goals into the holes of a tessellation, in place: the spots (k, 2) of the pattern
     farther than radius from every goal (the lattice start leaves them in sharp tips, which
-    Lloyd steps do not fill) each get the goal of the currently closest pair, at most one per
-    spacing. Returns how many goals moved."""
+    Lloyd steps do not fill) each get a goal of one of the closest pairs, at most one spot per
+    spacing. The pairs are taken closest first, one goal of each and none twice (a goal moved
+    into a hole is far from every other, so the pairs that follow are those a recomputation
+    would find). Returns how many goals moved."""
     d = cKDTree(gen).query(spots)[0]
-    order = np.argsort(-d)
-    picks: list[int] = []
-    for q in order:
-        if d[q] <= radius:
+    far = np.flatnonzero(d > radius)
+    far = far[np.argsort(-d[far], kind="stable")]
+    picks = _spaced(np.ascontiguousarray(spots[far]), spacing)
+    picks = [int(far[k]) for k in picks]
+    if not picks:
+        return 0
+    dist, idx = cKDTree(gen).query(gen, k=2)
+    used = np.zeros(gen.shape[0], bool)
+    movers: list[int] = []
+    for i in np.argsort(dist[:, 1], kind="stable"):
+        if len(movers) == len(picks):
             break
-        if all(np.hypot(*(spots[q] - spots[r])) > spacing for r in picks):
-            picks.append(int(q))
-    for q in picks:
-        dist, idx = cKDTree(gen).query(gen, k=2)
-        gen[int(np.argmin(dist[:, 1]))] = spots[q]
-    return len(picks)
+        if used[i] or used[idx[i, 1]]:
+            continue
+        movers.append(int(i))
+        used[i] = used[idx[i, 1]] = True
+    gen[movers] = spots[picks[: len(movers)]]
+    return len(movers)
+
+
+@numba.njit(cache=True)
+def _spaced(points, spacing):
+    """Indices of the points (k, 2), in their order, each more than spacing from those taken
+    before it (greedy)."""
+    out = np.empty(points.shape[0], np.int64)
+    count = 0
+    s2 = spacing * spacing
+    for q in range(points.shape[0]):
+        ok = True
+        for t in range(count):
+            dx = points[q, 0] - points[out[t], 0]
+            dy = points[q, 1] - points[out[t], 1]
+            if dx * dx + dy * dy <= s2:
+                ok = False
+                break
+        if ok:
+            out[count] = q
+            count += 1
+    return out[:count]
 
 
 def _best_candidate(candidates: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import orca_kernel as K
-from planner.control import SETTLE_TRACKING_ERROR, settle_controls
+from planner.control import SETTLE_TRACKING_ERROR, SMOOTH_TRACKING_ERROR, settle_controls
 from planner.obstacles import MovingObstacles, ObstacleSet, as_moving, as_obstacle_set
 from planner.orca import Neighbours, obstacle_args
 from planner.tracking import RobotLike, angular_limit, polygon_table
@@ -117,8 +117,9 @@ def nh_orca(
     until the tracking error is eps_i, no more), not by turning at full rate; backward (n,)
     bool: the result's ``backward`` of the last tick (direction hysteresis). Settling robots
     spend at most SETTLE_TRACKING_ERROR. smooth_turns: every other robot too turns by the
-    settling law's rate (forwards only, spending its eps_i): small heading errors, the pose
-    noise's, turn it at a few hundredths of a rad/s instead of theta / T_o.
+    settling law's rate (forwards only, spending min(eps_i, SMOOTH_TRACKING_ERROR)): small
+    heading errors, the pose noise's, turn it at a few hundredths of a rad/s instead of
+    theta / T_o.
     """
     if margin not in ("eps_max", "eps"):
         raise ValueError(f"margin must be 'eps_max' or 'eps', got {margin!r}")
@@ -193,7 +194,7 @@ def nh_orca(
             speed_limit=float(robot.linear_speed_limit),
             wheel_base=float(robot.wheel_base),
             backward=backward,
-            budget=np.where(near, SETTLE_TRACKING_ERROR, eps),
+            budget=np.where(near, SETTLE_TRACKING_ERROR, np.minimum(eps, SMOOTH_TRACKING_ERROR)),
             reverse=near,
         )
     return NHOrcaResult(holonomic=result, v=v, w=w, eps=eps, fallback=fallback, backward=back)

@@ -108,19 +108,42 @@ def keys(arena: str = "arena0") -> Keys:
 
 
 def check_loopback(endpoint: str) -> str:
-    """``tcp/127.0.0.1:PORT`` (or udp, localhost, [::1]) -> the endpoint; anything else is a
-    BusError: the built-in config never talks to another machine."""
+    """``tcp/127.0.0.1:PORT`` (or udp, localhost, [::1]) -> the endpoint; anything else is
+    a BusError: the built-in config never talks to another machine."""
     m = re.match(r"^(tcp|udp)/(.+):(\d+)$", endpoint)
     if not m or m.group(2) not in _LOOPBACK_HOSTS or not 0 <= int(m.group(3)) <= 65535:
         raise BusError(
             f"endpoint {endpoint!r}: the built-in config only uses loopback "
-            "(tcp/127.0.0.1:PORT); for a lab network set bus.config_file to a zenoh config"
+            '(tcp/127.0.0.1:PORT); for a lab network set bus.security = "mtls" (tls/HOST:PORT) '
+            "or bus.config_file to a zenoh config"
         )
     return endpoint
 
 
+def secured(bus: BusConfig) -> bool:
+    """The bus runs mutual TLS with role certificates (``[bus] security = "mtls"``)."""
+    return bus.security == "mtls"
+
+
+def tls_endpoint(endpoint: str) -> str:
+    """The ``tls/`` endpoint of ``endpoint`` (``tcp/H:P`` -> ``tls/H:P``): with mTLS every
+    endpoint is TLS, on loopback too. Any host is accepted (the lab network's option, which
+    the certificates' host names must cover); udp has no TLS (BusError)."""
+    m = re.match(r"^(tcp|tls|udp)/(.+):(\d+)$", endpoint)
+    if not m or not 0 <= int(m.group(3)) <= 65535:
+        raise BusError(f"endpoint {endpoint!r}: expected tls/HOST:PORT")
+    if m.group(1) == "udp":
+        raise BusError(f"endpoint {endpoint!r}: mTLS needs a tcp/tls endpoint, not udp")
+    return f"tls/{m.group(2)}:{m.group(3)}"
+
+
 def zenoh_config(
-    bus: BusConfig, *, role: Role = "connect", endpoint: str | None = None
+    bus: BusConfig,
+    *,
+    role: Role = "connect",
+    endpoint: str | None = None,
+    identity: str | None = None,
+    router: bool = False,
 ) -> zenoh.Config:
     """A zenoh config for one session of a run.
 
@@ -129,11 +152,18 @@ def zenoh_config(
     loopback port so the mesh forms, see the module doc). Multicast scouting as in ``bus``
     (default off).
 
+    With ``bus.security == "mtls"`` (:func:`secured_config`): TLS on every session with the
+    certificate of ``identity`` (a role, or ``role.NAME``), the listening session enforcing
+    the role table's access control, every other session a client of it. ``router``: the
+    listening session is a zenoh router (``swarmstage router``) rather than a peer.
+
     If ``bus.config_file`` is set, the listening session loads that file unchanged (the lab
     network option: TLS endpoints, access control). It must also listen on ``bus.listen``
     (loopback): the run's other sessions on the lab PC still connect there with the built-in
     config.
     """
+    if secured(bus):
+        return secured_config(bus, role=role, endpoint=endpoint, identity=identity, router=router)
     if bus.config_file and role == "listen":
         path = Path(bus.config_file)
         if not path.is_file():
@@ -163,9 +193,68 @@ def zenoh_config(
     return config
 
 
+def secured_config(
+    bus: BusConfig,
+    *,
+    role: Role = "connect",
+    endpoint: str | None = None,
+    identity: str | None = None,
+    router: bool = False,
+) -> zenoh.Config:
+    """The mTLS config of one session (docs/bus.md "Security").
+
+    The listening session (a peer, or a router with ``router``) listens on the ``tls/``
+    endpoint only, presents ``identity``'s certificate, requires a client certificate signed
+    by the lab CA (``enable_mtls``) and enforces the access control generated from the role
+    table (swarmstage.security.roles.access_control) for every CN of the certificate folder.
+    Every other session is a zenoh **client** of it: all traffic passes the session that
+    enforces the policy (peers would mesh directly, around it)."""
+    from swarmstage.security.certs import CertError, folder_common_names, role_files
+
+    if not identity:
+        raise BusError("an mTLS session needs a role certificate (identity), got none")
+    if not bus.certs:
+        raise BusError('bus.security = "mtls" needs bus.certs (the certificate folder)')
+    try:
+        ca, cert, key = role_files(bus.certs, identity)
+    except CertError as e:
+        raise BusError(str(e)) from None
+    endpoint = tls_endpoint(endpoint or bus.listen)
+    config = zenoh.Config()
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("scouting/gossip/enabled", "false")
+    tls = "transport/link/tls"
+    config.insert_json5(f"{tls}/root_ca_certificate", json.dumps(str(ca)))
+    config.insert_json5(f"{tls}/enable_mtls", "true")
+    config.insert_json5(f"{tls}/connect_certificate", json.dumps(str(cert)))
+    config.insert_json5(f"{tls}/connect_private_key", json.dumps(str(key)))
+    if role == "listen":
+        from swarmstage.security.roles import access_control
+
+        config.insert_json5("mode", json.dumps("router" if router else "peer"))
+        config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+        config.insert_json5("connect/endpoints", "[]")
+        config.insert_json5(f"{tls}/listen_certificate", json.dumps(str(cert)))
+        config.insert_json5(f"{tls}/listen_private_key", json.dumps(str(key)))
+        policy = access_control(folder_common_names(bus.certs))
+        config.insert_json5("access_control", json.dumps(policy))
+    elif role == "connect":
+        config.insert_json5("mode", json.dumps("client"))
+        config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        config.insert_json5("listen/endpoints", "[]")
+    else:
+        raise BusError(f"role must be 'listen' or 'connect', got {role!r}")
+    return config
+
+
 @contextlib.contextmanager
 def open_session(
-    bus: BusConfig, role: Role | Literal["auto"] = "connect", endpoint: str | None = None
+    bus: BusConfig,
+    role: Role | Literal["auto"] = "connect",
+    endpoint: str | None = None,
+    *,
+    identity: str | None = None,
+    router: bool = False,
 ) -> Iterator[zenoh.Session]:
     """``with open_session(bus, "listen") as session: ...`` -- closes the session on exit (a
     live callback subscriber would otherwise keep the interpreter from exiting).
@@ -173,13 +262,23 @@ def open_session(
     role "listen": an endpoint already in use is a BusError naming it (never a silent move to
     another port). role "auto" (a ``swarmstage node`` started on its own): listen if nobody
     listens on the endpoint yet, else connect. A connecting peer whose listener is not up yet
-    keeps retrying in the background, so nodes may start in any order."""
+    keeps retrying in the background, so nodes may start in any order.
+
+    identity: with ``bus.security == "mtls"``, the certificate (role or ``role.NAME``) this
+    session presents; router: the listening session is a zenoh router (``swarmstage router``).
+    """
     if role == "auto":
         role = "connect" if _someone_listens(endpoint or bus.listen) else "listen"
         if bus.mode == "client":
             role = "connect"
-    config = zenoh_config(bus, role=role, endpoint=endpoint)
+    config = zenoh_config(bus, role=role, endpoint=endpoint, identity=identity, router=router)
     where = endpoint or bus.listen
+    if secured(bus):
+        where = tls_endpoint(where)
+        if role == "listen":
+            from swarmstage.security.refusals import watch_refusals
+
+            watch_refusals()
     try:
         session = zenoh.open(config)
     except Exception as e:
@@ -189,6 +288,12 @@ def open_session(
                 "swarmstage run, or another program, listens there): stop it, or choose another "
                 "endpoint (--endpoint tcp/127.0.0.1:PORT, or bus.listen in config/bus.toml)"
             ) from None
+        if secured(bus):
+            raise BusError(
+                f"cannot open an mTLS zenoh session ({role} {where} as {identity!r}): {e} "
+                "(is the run or router up there? is its certificate from the same lab CA, "
+                "not expired, and does it name this host?)"
+            ) from e
         raise BusError(f"cannot open a zenoh session ({role} {where}): {e}") from e
     try:
         yield session
@@ -197,7 +302,7 @@ def open_session(
 
 
 def _someone_listens(endpoint: str) -> bool:
-    m = re.match(r"^tcp/(.+):(\d+)$", check_loopback(endpoint))
+    m = re.match(r"^(?:tcp|tls)/(.+):(\d+)$", endpoint)
     if not m:
         return False  # udp: cannot probe, listen
     host = m.group(1).strip("[]")

@@ -13,6 +13,9 @@ import sys
 from swarmstage.config import ConfigError
 
 COMMANDS = ("sim", "run", "show", "replay", "goals", "calibrate", "codes", "node", "bench")
+COMMANDS += ("campaign",)
+COMMANDS += ("certs", "router")  # the secured bus (docs/bus.md "Security")
+COMMANDS += ("camera",)
 
 
 def build_parser() -> argparse.ArgumentParser:

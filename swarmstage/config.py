@@ -423,6 +423,14 @@ class BusConfig:
     listen: str = "tcp/127.0.0.1:7447"
     multicast_scouting: bool = False
     config_file: str | None = None  # a full zenoh JSON5 config (lab network: TLS, ACL)
+    # "none" (loopback TCP) or "mtls": TLS with a role certificate from `certs` on every
+    # session, the role table's access control on the session the others connect to
+    # (docs/bus.md "Security")
+    security: str = "none"
+    certs: str | None = None  # the certificate folder (`swarmstage certs init DIR`)
+
+
+BUS_SECURITY = ("none", "mtls")
 
 
 def load_bus(path: str | Path | None = None) -> BusConfig:
@@ -433,6 +441,21 @@ def load_bus(path: str | Path | None = None) -> BusConfig:
     bus = fill_dataclass(BusConfig, data["bus"], where / "bus")
     if bus.mode not in ("peer", "client"):
         raise (where / "bus" / "mode").error(f"must be 'peer' or 'client', got {bus.mode!r}")
+    if bus.security not in BUS_SECURITY:
+        raise (where / "bus" / "security").error(
+            f"must be one of {', '.join(BUS_SECURITY)}, got {bus.security!r}"
+        )
+    if bus.security == "mtls":
+        if not bus.certs:
+            raise (where / "bus" / "certs").error(
+                'security = "mtls" needs the certificate folder (swarmstage certs init DIR)'
+            )
+        certs = Path(bus.certs)
+        if not certs.is_absolute():
+            certs = path.resolve().parent / certs
+        if not (certs / "ca.pem").is_file():
+            raise (where / "bus" / "certs").error(f"{certs}: no ca.pem (swarmstage certs init)")
+        bus = dataclasses.replace(bus, certs=str(certs))
     return bus
 
 

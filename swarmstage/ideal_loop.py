@@ -6,6 +6,11 @@ every controlled robot is within 0.01 m of its goal and the step's hold time has
 robot that leaves 0.02 m (hysteresis) restarts the hold, so a perturbation during a hold is
 noticed. The figures come from the same Meter the bus listener runs, on the true poses, and
 the world's referee (100 Hz) gives the contacts.
+
+``SimOptions.lose`` makes robots invisible to the planner from a time on, as the planner node
+sees a robot the tracker lost for good: its pose is the last one seen, it is stopped at once
+(not fresh) and loses its goal after LOST_GOAL_AFTER (1 s); it stays alive in the world, so
+the meter counts it out of the pattern.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import time
 
 import numpy as np
 
+from planner.failures import LOST_GOAL_AFTER
 from planner.planner import Planner
 from planner.robot import RobotType
 from planner.showrun import ShowRunner
@@ -58,10 +64,16 @@ def run_ideal(
         timeout_factor=options.step_timeout_factor,
         timeout_pad=options.step_timeout_pad,
     )
-    meter = Meter(robot, world.radii)
+    meter = Meter(robot, world.radii, ids)
     trace = TraceRecorder(ids, world.radii)
     dt = robot.control_period
     active = np.ones(n, bool)
+    losses = sorted(options.lose)
+    unknown = {i for _, group in losses for i in group} - set(ids.tolist())
+    if unknown:
+        raise ValueError(f"lose: no robot with id {sorted(unknown)[0]} (ids are 1..{n})")
+    lost_at = np.full(n, np.inf)  # s: when the planner last saw each robot
+    seen = world.poses.copy()  # (n, 3) the poses the planner is given
     steps = len(show.show.steps)
     wall0 = time.monotonic()
     cpu0 = time.process_time()
@@ -73,19 +85,34 @@ def run_ideal(
         t = world.time
         if options.duration is not None and t >= options.duration - 1e-9:
             break
+        events.at_step(runner.step, t)  # events timed from a step's start (campaigns)
         events.apply(t, world, show.arena.half_extent, rng, robot, active, meter.event)
         # the planner is given the intruders directly (in the full loop: the obstacles key)
         _, pos, vel, rad = intruders.at(t)
+        while losses and losses[0][0] <= t + 1e-9:
+            lost_at[np.searchsorted(ids, np.asarray(losses.pop(0)[1]))] = t
+        visible = t < lost_at
+        seen[visible] = world.poses[visible]
         cmds = planner.step(
-            world.poses,
+            seen,
             t,
-            active=active,
+            active=active & (t - lost_at <= LOST_GOAL_AFTER + 1e-9),
+            fresh=visible,
             moving=(pos, vel, rad),
             goal_motion=runner.goal_motion,
         )
         step = runner.step
         names[step] = runner.step_name
-        meter.tick(t, world.positions, cmds.goal, step, runner.step_name, cmds.v, cmds.w)
+        meter.tick(
+            t,
+            world.positions,
+            cmds.goal,
+            step,
+            runner.step_name,
+            cmds.v,
+            cmds.w,
+            alive=world.alive,
+        )
         anim = runner.anim_time(t)
         trace.add(t, world.poses, cmds.goal, cmds.v, cmds.w, step, world.alive, anim=anim)
         world.set_command(cmds.v, cmds.w)

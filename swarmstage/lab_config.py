@@ -40,6 +40,10 @@ _LAB_KEYS = {"fleet", "arena", "radio", "bus", "robot_type", "show", "seed"}
 _LAB_KEYS |= {"start_timeout", "pose_timeout", "all_stop_repeats", "processes"}
 PROCESS_NODES = ("planner", "tracker")  # the nodes a lab run can start as processes of their own
 _CAMERA_KEYS = {"source", "exposure", "loop", "max_lag"}
+# the device keys (docs/lab.md, "The camera"; tracker.camera_settings.CameraSettings)
+_DEVICE_KEYS = ("exposure_us", "gain_db", "frame_rate", "pixel_format", "roi", "trigger")
+_DEVICE_KEYS += ("stamps", "emulator_images")
+_CAMERA_KEYS |= set(_DEVICE_KEYS)
 _MONITOR_KEYS = {"record", "serve"}
 
 
@@ -48,7 +52,9 @@ _MONITOR_KEYS = {"record", "serve"}
 class LabConfig:
     """A lab run, validated (every file it names loaded and checked).
 
-    camera_source: "camera:N", a device path (/dev/videoN) or a recording (absolute path);
+    camera_source: "camera:N", a device path (/dev/videoN), "pylon:N" / "pylon:SERIAL" (a
+    Basler camera) or a recording (absolute path); camera: the device keys of [camera]
+    (tracker.camera_settings.CameraSettings, checked against what the source can honour);
     exposure: camera exposure in the backend's units (None: auto); loop: replay a recording
     forever; max_lag: s a recording frame may be overdue before it is dropped;
     start_timeout: s of poses after which the show starts with the robots identified so far;
@@ -68,6 +74,7 @@ class LabConfig:
     bus: BusConfig
     show: LoadedShow
     camera_source: str
+    camera: Any = None  # tracker.camera_settings.CameraSettings (None: no device key)
     exposure: float | None = None
     loop: bool = False
     max_lag: float = 0.1
@@ -85,12 +92,18 @@ class LabConfig:
 
     @property
     def live(self) -> bool:
-        """The camera is a live device, not a recording."""
-        return is_live_spec(self.camera_source)
+        """The camera shows the robots as they are: a live device, not a recording (nor the
+        pylon emulator serving a recording's images: the poses would not follow the
+        commands)."""
+        emulated = self.camera is not None and self.camera.emulator_images is not None
+        return is_live_spec(self.camera_source) and not emulated
 
 
 def is_live_spec(spec: str) -> bool:
-    return spec.startswith("camera:") or spec.startswith("/dev/video")
+    """A live device (OpenCV or pylon), not a recording."""
+    from tracker.frames import source_kind
+
+    return source_kind(spec) != "recording"
 
 
 def _file(value: Any, where: Where, base: Path) -> Path:
@@ -156,6 +169,13 @@ def load_lab(path: str | Path) -> LabConfig:
     if loop and is_live_spec(source):
         raise (wc / "loop").error("only a recording can loop, not a live camera")
     max_lag = number(cam.get("max_lag", 0.1), wc / "max_lag", positive=True)
+    settings = camera_settings(cam, wc, base, source)
+    if exposure is not None and settings.exposure_us is not None:
+        raise (wc / "exposure").error("give exposure_us or exposure (backend units), not both")
+    if exposure is not None and source.startswith("pylon:"):
+        raise (wc / "exposure").error(
+            f"{source}: exposure (backend units) is for OpenCV cameras; use exposure_us (us)"
+        )
 
     wr = where / "radio"
     rad = table(data["radio"], wr)
@@ -184,6 +204,7 @@ def load_lab(path: str | Path) -> LabConfig:
         bus=bus,
         show=show,
         camera_source=source,
+        camera=settings,
         exposure=exposure,
         loop=loop,
         max_lag=max_lag,
@@ -252,11 +273,62 @@ def _show(
         raise w.error(str(e)) from None
 
 
+def camera_settings(cam: dict, wc: Where, base: Path, source: str) -> Any:
+    """The device keys of a ``[camera]`` table as a CameraSettings, each checked (ConfigError
+    naming file and key), and checked against what ``source`` can honour."""
+    from tracker.camera_settings import CameraError, CameraSettings, refuse
+    from tracker.frames import OPENCV_HONOURS, source_kind
+
+    values: dict[str, Any] = {}
+    for key in ("exposure_us", "frame_rate"):
+        if key in cam:
+            values[key] = number(cam[key], wc / key, positive=True)
+    if "gain_db" in cam:
+        values["gain_db"] = number(cam["gain_db"], wc / "gain_db", nonneg=True)
+    for key in ("pixel_format", "trigger", "stamps"):
+        if key in cam:
+            values[key] = string(cam[key], wc / key)
+    if "roi" in cam:
+        roi = cam["roi"]
+        if not isinstance(roi, list) or len(roi) != 4:
+            raise (wc / "roi").error(f"must be [x, y, w, h] (px), got {roi!r}")
+        values["roi"] = tuple(
+            integer(v, wc / "roi" / i, minimum=0 if i < 2 else 1) for i, v in enumerate(roi)
+        )
+    if "emulator_images" in cam:
+        w = wc / "emulator_images"
+        p = Path(string(cam["emulator_images"], w))
+        p = p if p.is_absolute() else base / p
+        if not p.is_dir():
+            raise w.error(f"{p}: not a folder")
+        values["emulator_images"] = str(p)
+    for key, value in values.items():
+        try:
+            CameraSettings(**{key: value})
+        except CameraError as e:
+            raise (wc / key).error(str(e).split(": ", 1)[1]) from None
+    settings = CameraSettings(**values)
+    kind = source_kind(source)
+    try:
+        if kind == "recording":
+            refuse(settings, source, "recording", {})
+        elif kind == "opencv":
+            refuse(settings, source, "OpenCV (UVC)", OPENCV_HONOURS)
+    except CameraError as e:
+        key = next(k for k in _DEVICE_KEYS if f"setting {k}" in str(e))
+        raise (wc / key).error(str(e)) from None
+    return settings
+
+
 def _camera_source(value: Any, where: Where, base: Path, arena: ArenaFile) -> str:
     from tracker.frames import FrameError, RecordingSource
 
     spec = string(value, where)
     cam = arena.camera
+    if spec.startswith("pylon:"):
+        if not spec.split(":", 1)[1]:
+            raise where.error(f"{spec!r}: expected pylon:N (device index) or pylon:SERIAL")
+        return spec
     if spec.startswith("camera:"):
         try:
             index = int(spec.split(":", 1)[1])

@@ -186,12 +186,24 @@ class TickGate:
     are skipped (counted in ``skipped``): the sim has given up on them anyway."""
 
     def __init__(self) -> None:
+        from swarmstage.security.guards import ClockGuard
+
         self._clock: ClockMsg | None = None
         self._frame = -1
         self._answered = -1
         self.skipped = 0
+        # a clock no honest simulator sends (backwards, jumping, times of 1e300 or -5 s) is
+        # refused before it can wedge the lockstep (docs/bus.md "What the nodes refuse")
+        self.guard = ClockGuard("planner: clock")
+
+    @property
+    def refused(self) -> int:
+        """Clock ticks refused by the guard."""
+        return self.guard.refused.total
 
     def on_clock(self, msg: ClockMsg) -> None:
+        if not self.guard.check(msg.tick, msg.time, msg.control_period):
+            return
         if msg.tick <= self._answered:
             return
         if self._clock is not None and msg.tick > self._clock.tick:

@@ -6,8 +6,10 @@ step and the commanded (v, w), it measures
 
 - safety: contacts (a pair that starts touching, r_i + r_j apart or closer), the minimum
   separation (centre distance minus r_i + r_j), commands beyond the wheels' motor limit;
-- convergence: a transition (one show step) ends when every robot with a goal is within
-  CONVERGED_DISTANCE of it; its time against the bound max_i(assigned distance_i) / vmax;
+- convergence: a transition (one show step) ends when every robot that is alive has a goal
+  and is within CONVERGED_DISTANCE of it (a live robot without a goal -- lost, unassigned --
+  keeps the step from converging); its time against the bound max_i(assigned distance_i) /
+  vmax; the live robots without a goal at the step's last tick are its ``out_of_pattern``;
 - smoothness: path length / straight-line distance, sign changes of w per metre driven,
   re-assignments within a step;
 - recoveries: after a perturbation or failure, the time until every robot has converged again;
@@ -126,6 +128,8 @@ class Transition:
     spinning_ticks: int = 0  # of them, |w| > SPIN_TURN_RATE
     reversals_median: float = 0.0  # median per robot of the turn rate's sign reversals
     reversals_max: int = 0
+    # ids of the robots alive but without a goal at the step's last tick (lost, unassigned)
+    out_of_pattern: list[int] = field(default_factory=list)
 
     @property
     def spin_fraction(self) -> float:
@@ -149,13 +153,18 @@ class Recovery:
 
 class Meter:
     """Measures a show tick by tick. Args: robot: the robot type (vmax, wheel limit);
-    radius: (n,) m, each robot's radius in fleet order."""
+    radius: (n,) m, each robot's radius in fleet order; ids: (n,) the robots' ids (what
+    ``out_of_pattern`` lists; default 0..n-1)."""
 
-    def __init__(self, robot: RobotType, radius: np.ndarray) -> None:
+    def __init__(self, robot: RobotType, radius: np.ndarray, ids: np.ndarray | None = None) -> None:
         self.robot = robot
         self.radius = np.asarray(radius, np.float64)
         n = self.radius.shape[0]
         self.n = n
+        self.ids = np.arange(n, dtype=np.int64) if ids is None else np.asarray(ids, np.int64)
+        if self.ids.shape != (n,):
+            raise ValueError(f"ids: expected shape ({n},), got {self.ids.shape}")
+        self._missing = np.zeros(n, bool)  # alive without a goal at the step's latest tick
         self.transitions: list[Transition] = []
         self.recoveries: list[Recovery] = []
         self.converged_at: list[float] = []  # every tick at which every robot had converged
@@ -214,10 +223,14 @@ class Meter:
         name: str,
         v: np.ndarray,
         w: np.ndarray,
+        alive: np.ndarray | None = None,
     ) -> None:
         """One control tick at time t (s). positions (n, 2) m, NaN where unknown; goal (n, 2)
         each robot's assigned goal, NaN where none; step: show step index (NO_STEP: none);
-        v (n,) m/s, w (n,) rad/s the tick's commands (zeros when there were none)."""
+        v (n,) m/s, w (n,) rad/s the tick's commands (zeros when there were none); alive (n,)
+        bool: the robots that belong in the pattern (not failed; default every robot): one
+        of them without a goal keeps the step from converging and, at the step's last tick,
+        is out of the pattern."""
         pos = np.asarray(positions, np.float64)
         goal = np.asarray(goal, np.float64)
         w = np.asarray(w, np.float64)
@@ -238,6 +251,8 @@ class Meter:
             self._prev_goal = np.full_like(goal, np.nan)
             self.rest.start()
         tr = self._current
+        live = np.ones(self.n, bool) if alive is None else np.asarray(alive, bool).reshape(self.n)
+        self._missing = live & ~has
         self._window_sep = min(self._window_sep, self._separation)
         # a robot whose goal moved within the step was re-assigned (goals of a step are fixed)
         both = has & np.all(np.isfinite(self._prev_goal), axis=1)
@@ -256,7 +271,7 @@ class Meter:
         big = np.abs(w) > W_SIGN_THRESHOLD
         self._w_changes += int(np.count_nonzero(big & (np.sign(w) * np.sign(self._prev_w) < 0)))
         self._prev_w = np.where(big, w, self._prev_w)
-        if np.all(dist < CONVERGED_DISTANCE):
+        if np.all(dist < CONVERGED_DISTANCE) and not self._missing.any():
             self.converged_at.append(t)
             if self._open:
                 tr.time = t - tr.start
@@ -287,6 +302,7 @@ class Meter:
             if self._open:
                 self._finish(self._current)
             tr, rest = self._current, self.rest
+            tr.out_of_pattern = self.ids[self._missing].tolist()
             tr.at_rest_ticks = rest.at_rest_ticks
             tr.spinning_ticks = rest.spinning_ticks
             reversals = rest.step_reversals()
@@ -424,7 +440,9 @@ class RunResult:
     min_separation: float
     sim_time: float
     wall_time: float
-    completed: bool  # the show ended with every step converged, none timed out
+    # the show ended, no step timed out, and at every step's end every robot the run started
+    # with was in the pattern or had failed (no step's out_of_pattern lists a robot)
+    completed: bool
     extra: dict[str, Any] = field(default_factory=dict)
     at_rest: dict[str, Any] = field(default_factory=dict)  # Meter.at_rest()
 
@@ -445,6 +463,8 @@ class RunResult:
             "wall_time": self.wall_time,
             "speedup": self.sim_time / self.wall_time if self.wall_time > 0 else None,
             "completed": self.completed,
+            # steps that ended with robots alive but out of the pattern (no goal)
+            "out_of_pattern_steps": sum(1 for t in self.transitions if t.out_of_pattern),
             "contacts": self.contacts,
             "wheel_limit_breaches": self.wheel_limit_breaches,
             "min_separation": self.min_separation,
@@ -468,6 +488,7 @@ def build_result(
     """The run's result from a closed meter. With a ``referee`` (simulation) the safety
     figures are the referee's and the meter's own go to ``extra["measured"]``."""
     stuck = any(tr.stuck for tr in meter.transitions)
+    stranded = any(tr.out_of_pattern for tr in meter.transitions)
     measured = {
         "contacts": meter.contacts,
         "wheel_limit_breaches": meter.wheel_limit_breaches,
@@ -490,7 +511,7 @@ def build_result(
         recoveries=meter.recoveries,
         sim_time=sim_time,
         wall_time=wall_time,
-        completed=finished and not stuck,
+        completed=finished and not stuck and not stranded,
         extra=extra,
         at_rest=meter.at_rest(),
         **safety,

@@ -136,6 +136,7 @@ class Node:
         self._subs: dict[str, _Subscription] = {}
         self._served: dict[str, _Served] = {}
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._sn = 0  # source sequence number of this node's publications
         self._watchers: list[AliveWatcher] = []
         self._ratelog = RateLimitedLog(log, log_period)
         self._closed = False
@@ -296,7 +297,11 @@ class Node:
         every other key (call :meth:`advertise` first to choose otherwise)."""
         if key not in self._publishers:
             self.advertise(key, drop_when_congested=key == self.keys.frame)
-        self._publishers[key].put(msg.encode())
+        publisher = self._publishers[key]
+        # the source (this session's zenoh id): receivers can tell who sent it (the radio's
+        # stop tap takes show states from the planner's session only; docs/bus.md)
+        self._sn += 1
+        publisher.put(msg.encode(), source_info=zenoh.SourceInfo(publisher.id, self._sn))
         with self._lock:
             self._count(key).published += 1
 

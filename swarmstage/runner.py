@@ -26,8 +26,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from swarmstage.bus import AliveWatcher, BusConfig, Keys, open_session
+from swarmstage.bus import AliveWatcher, BusConfig, Keys, _someone_listens, open_session, secured
 from swarmstage.node import Node
+from swarmstage.security.roles import role_for_node
 from swarmstage.stack import NodeSpec, Stack
 
 log = logging.getLogger(__name__)
@@ -69,7 +70,13 @@ class NodeThread:
 
     def _run(self) -> None:
         try:
-            with open_session(self.bus, self.role, self.endpoint) as session:  # type: ignore[arg-type]
+            identity = role_for_node(self.name) if secured(self.bus) else None
+            with open_session(
+                self.bus,
+                self.role,
+                self.endpoint,
+                identity=identity,  # type: ignore[arg-type]
+            ) as session:
                 node = self.node = Node(self.name, session, self.keys)
                 try:
                     self.core = self.spec.build(node)
@@ -133,13 +140,23 @@ class Run:
         self._shut = False
 
     # ---------------------------------------------------------------- start
-    def open(self) -> Any:
+    def open(self, *, join_router: bool = False) -> Any:
         """Open the run's listening session on the stack's endpoint (BusError naming it when
-        it is in use) and return it."""
+        it is in use) and return it. ``join_router`` (mTLS, a simulator whose nodes run
+        elsewhere): when an mTLS listener answers at the endpoint already (a lab's router),
+        join it as a client instead."""
         if self.stack.switch_interval is not None:
             self._switch = sys.getswitchinterval()
             sys.setswitchinterval(min(self._switch, self.stack.switch_interval))
-        self._session_cm = open_session(self.stack.bus, "listen", self.endpoint)
+        # mTLS: the simulator's session is the hub of a simulated run, the launcher's (role
+        # "router") of a lab run
+        identity, role = None, "listen"
+        if secured(self.stack.bus):
+            identity = "sim" if self.stack.backend == "sim" else "router"
+            if join_router and _someone_listens(self.endpoint):  # a lab's router: join it
+                role = "connect"
+                log.info("mTLS: %s listens already (a router): connecting to it", self.endpoint)
+        self._session_cm = open_session(self.stack.bus, role, self.endpoint, identity=identity)
         try:
             self.session = self._session_cm.__enter__()
         except BaseException:
@@ -178,7 +195,9 @@ class Run:
         that is not (after ``timeout`` s, or at once when it failed)."""
         deadline = time.monotonic() + timeout
         for t in self.threads.values():
-            if not t.ready.wait(max(0.0, deadline - time.monotonic())) or t.error is not None:
+            if not t.ready.wait(max(0.0, deadline - time.monotonic())):
+                raise RuntimeError(f"node {t.name} did not start within {timeout:.0f} s")
+            if t.error is not None:
                 raise RuntimeError(f"node {t.name} did not start: {t.error!r}")
         if not self.procs:
             return

@@ -111,6 +111,17 @@ class StopTap:
         self.rejected = 0
         self.state_halts = 0  # halts from the planner's show state (the stop query missed us)
         self.state_releases = 0  # releases from the planner's show state
+        # show states from a session that is not the planner's are refused (a forged
+        # "stopped" halted the robots for good; docs/bus.md "What the nodes refuse")
+        self.foreign_states = 0
+        self._session = session
+        self._key = key
+        self._planner: str | None = None  # zenoh id of the planner's session, when known
+        self._asked = -1.0
+        alive = key.rsplit("/", 1)[0] + "/alive/planner.ready"
+        self._planner_sub = session.liveliness().declare_subscriber(
+            alive, self._on_planner_alive, history=True
+        )
         self._queryable = session.declare_queryable(key, self._on_query)
         self._state_sub = (
             None if state_key is None else session.declare_subscriber(state_key, self._on_state)
@@ -125,6 +136,8 @@ class StopTap:
             except PayloadError:
                 self.rejected += 1
                 return
+            if not self._from_planner(sample):
+                return
             if reply.state == "stopped" and not self.gate.closed:
                 self.gate.halt()
                 self.state_halts += 1
@@ -133,6 +146,59 @@ class StopTap:
                 self.state_releases += 1
         except Exception:  # noqa: BLE001 - never kill zenoh's thread
             log.exception("stop tap failed on a show state")
+
+    def _from_planner(self, sample: Any) -> bool:
+        """Whether a show state comes from the planner's session: its source zenoh id is the
+        one that answers the show queryable (learnt when the planner's ready token appears,
+        asked again when a state comes from another session). A refusal is counted and
+        logged once."""
+        from swarmstage.security.guards import source_zid
+
+        src = source_zid(sample)
+        if src is not None and src == self._planner:
+            return True
+        self.foreign_states += 1
+        if self.foreign_states == 1:
+            log.warning(
+                "stop tap: refused a show state from session %s, not the planner's (%s) "
+                "(counted; logged once)",
+                src, self._planner,
+            )  # fmt: skip
+        self._refresh()
+        return False
+
+    def _refresh(self) -> None:
+        """Ask (without waiting) who answers the show queryable: the planner's zenoh id."""
+        from swarmstage.messages import ShowRequest
+
+        now = time.monotonic()
+        if now - self._asked < 0.5:
+            return
+        self._asked = now
+        try:
+            self._session.get(
+                self._key, self._on_status, payload=ShowRequest("status").encode(), timeout=1.0
+            )
+        except Exception:  # noqa: BLE001 - asked again with the next state
+            log.debug("stop tap: status request failed", exc_info=True)
+
+    def _on_status(self, reply: Any) -> None:
+        from swarmstage.messages import PayloadError, ShowReply
+
+        try:
+            ShowReply.decode(reply.ok.payload.to_bytes())
+            rid = reply.replier_id
+        except (PayloadError, AttributeError, TypeError, ValueError):
+            return
+        if rid is not None:
+            self._planner = str(rid.zid)
+
+    def _on_planner_alive(self, sample: Any) -> None:
+        import zenoh
+
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._asked = -1.0
+            self._refresh()
 
     def _on_query(self, query: Any) -> None:
         from swarmstage.messages import PayloadError, ShowRequest
@@ -156,6 +222,7 @@ class StopTap:
             query.drop()
 
     def close(self) -> None:
+        self._planner_sub.undeclare()
         self._queryable.undeclare()
         if self._state_sub is not None:
             self._state_sub.undeclare()

@@ -187,10 +187,15 @@ def prepare_show(
     spacing = robot.min_goal_spacing
     if show.bands:
         # lines too crowded for n robots become bands (planner.goals.fit_lines)
-        steps = tuple(
-            replace(s, patterns=fit_lines(s.patterns, n, spacing, check=check_goals))
-            for s in show.steps
-        )
+        fitted = []
+        for i, s in enumerate(show.steps):
+            try:
+                fitted.append(
+                    replace(s, patterns=fit_lines(s.patterns, n, spacing, check=check_goals))
+                )
+            except CapacityError as e:  # too few robots for the step's patterns
+                raise (where / "step" / i).error(f"{n} robots: {e}") from None
+        steps = tuple(fitted)
         show = Show(show.name, show.robots, steps, show.bands, show.obstacles)
     show = place_obstacles(show, arena, where, robot, scale)
     for i, step in enumerate(show.steps):

@@ -267,8 +267,14 @@ class Stack:
     @property
     def exposure(self) -> float:
         """s, the camera's exposure time the tracker is told: the simulated camera's profile
-        in simulation; 0 (unknown, treated as instantaneous) on the lab PC."""
-        return float(self.camera_profile.exposure_s) if self.backend == "sim" else 0.0
+        in simulation; on the lab PC the [camera] exposure_us when given, else 0 (unknown,
+        treated as instantaneous)."""
+        if self.backend == "sim":
+            return float(self.camera_profile.exposure_s)
+        settings = getattr(self.lab, "camera", None)
+        if settings is not None and settings.exposure_us is not None:
+            return float(settings.exposure_us) * 1e-6
+        return 0.0
 
     @property
     def keys(self) -> Keys:
@@ -295,9 +301,20 @@ class Stack:
         never queues behind a busy Lloyd or tracker."""
         return LAB_SWITCH_INTERVAL if self.backend == "lab" else None
 
+    def secured(self, certs: str | None) -> Stack:
+        """This stack over mTLS with the certificates of folder ``certs`` (None: unchanged);
+        docs/bus.md "Security"."""
+        from swarmstage.commands.common import with_certs
+
+        if not certs:
+            return self
+        return dataclasses.replace(self, bus=with_certs(self.bus, certs))
+
     def process_args(self) -> list[str]:
         """The ``swarmstage node NAME`` arguments that rebuild this stack in another process."""
         args = ["--endpoint", self.endpoint]
+        if self.bus.security == "mtls" and self.bus.certs:
+            args += ["--certs", self.bus.certs]
         if self.lab is not None:
             return [*args, "--config", str(self.lab.path.resolve())]
         show = self.show.source or self.show.show.name
@@ -436,9 +453,10 @@ class Stack:
         return MeasureNode(node, self.robot, self.ids, steps=steps, truth=self.backend == "sim")
 
     def camera(self, node: Node):
-        """The lab's frame source: a live camera or a recording played at its own pace."""
+        """The lab's frame source (tracker.frames.open_source: an OpenCV or Basler camera with
+        the lab config's [camera] settings, or a recording played at its own pace)."""
         from swarmstage.nodes.camera_node import CameraNode
-        from tracker.frames import LiveCameraSource, RecordingSource
+        from tracker.frames import open_source
 
         if self.lab is None:
             raise ValueError(
@@ -446,14 +464,14 @@ class Stack:
             )
         c = self.lab
         cam = self.arena.camera
-        if c.live:
-            spec = c.camera_source
-            device: int | str = int(spec.split(":", 1)[1]) if spec.startswith("camera:") else spec
-            source: Any = LiveCameraSource(
-                device, width=cam.width, height=cam.height, fps=cam.fps, exposure=c.exposure
-            )
-        else:
-            source = RecordingSource(c.camera_source, width=cam.width, height=cam.height)
+        source = open_source(
+            c.camera_source,
+            width=cam.width,
+            height=cam.height,
+            fps=cam.fps,
+            settings=c.camera,
+            exposure=c.exposure,
+        )
         return CameraNode(
             node, source, width=cam.width, height=cam.height, loop=c.loop, max_lag=c.max_lag
         )

@@ -36,6 +36,9 @@ ARCHITECTURE_SECTIONS = (
     "13. Obstacles, failed robots, robots that come and go",
     "14. The simulated camera, realistic by default",
     "15. Scale",
+    "16. Lab cameras: real camera SDKs, camera clocks, exposure for LEDs",
+    "17. Bus security: mutual TLS, roles, access control",
+    "18. Campaigns: many randomized episodes, on one machine or a cluster",
 )
 
 DOCS_PATH = re.compile(r"(?<![\w./-])docs/[\w./-]*?\.md\b")
@@ -119,8 +122,9 @@ def test_readme_is_a_front_page():
 
 def test_architecture_keeps_the_section_numbers_and_titles():
     sections = architecture_sections()
-    assert [sections.get(n) for n in range(1, 16)] == list(ARCHITECTURE_SECTIONS)
-    assert sorted(sections) == list(range(1, 16))
+    count = len(ARCHITECTURE_SECTIONS)
+    assert [sections.get(n) for n in range(1, count + 1)] == list(ARCHITECTURE_SECTIONS)
+    assert sorted(sections) == list(range(1, count + 1))
 
 
 def test_every_docs_path_named_in_the_repository_exists():

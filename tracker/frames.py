@@ -1,4 +1,6 @@
-"""Frames and frame sources: a recording (PNG folder or lossless video) or a live camera.
+"""Frames and frame sources: a recording (PNG folder or lossless video) or a live camera
+(OpenCV here; a Basler camera in :mod:`tracker.pylon_source`; :func:`open_source` picks one from
+a spec and the ``[camera]`` settings, :mod:`tracker.camera_settings`).
 
 A :class:`Frame` is one monochrome uint8 image (H, W) with its index and time stamp (s). Sources
 are iterables of frames with ``close()``, usable as context managers, and count what they hand out
@@ -223,6 +225,10 @@ class RecordingSource:
         if self._cap is not None:
             self._cap.release()
             self._cap = None
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for the run's summary."""
+        return {"source": str(self.path), "frames": self.frames, "skipped": self.skipped}
 
     def _skip(self, index: int, reason: str) -> None:
         self.skipped += 1
@@ -456,6 +462,22 @@ class LiveCameraSource:
                 return
             yield frame
 
+    @property
+    def ended(self) -> bool:
+        """The stream has ended (a video file at its end, or too many failed reads)."""
+        return self._done
+
+    def stats(self) -> dict[str, Any]:
+        """Counters for the run's summary."""
+        return {
+            "source": str(self.device),
+            "frames": self.frames,
+            "dropped": self.dropped,
+            "skipped": self.skipped,
+            "reconnects": 0,
+            "stamps": "host",
+        }
+
     def close(self) -> None:
         self._running = False
         if self._thread.is_alive() and self._thread is not threading.current_thread():
@@ -465,15 +487,70 @@ class LiveCameraSource:
             self._cap = None
 
 
-def open_source(
-    spec: str | Path, *, width: int | None = None, height: int | None = None, fps: float = 30.0
-) -> RecordingSource | LiveCameraSource:
-    """A source from a command-line spec: ``camera:N`` or ``/dev/videoN`` -> live camera (needs
-    width and height), anything else -> a recording."""
+# -------------------------------------------------------------------------------- any source
+
+V4L2_EXPOSURE_UNIT_US = 100.0  # V4L2's exposure_time_absolute counts 100 us steps
+# the [camera] keys an OpenCV (UVC) camera honours, and the one value it can do (None: any)
+OPENCV_HONOURS: dict[str, object] = {
+    "exposure_us": None,
+    "frame_rate": None,
+    "pixel_format": "Mono8",
+    "trigger": "free",
+    "stamps": "host",
+}
+
+
+def source_kind(spec: str | Path) -> str:
+    """``"opencv"`` (``camera:N``, ``/dev/videoN``), ``"pylon"`` (``pylon:N`` / ``pylon:SERIAL``)
+    or ``"recording"`` (anything else)."""
     s = str(spec)
     if s.startswith("camera:") or s.startswith("/dev/video"):
+        return "opencv"
+    if s.startswith("pylon:"):
+        return "pylon"
+    return "recording"
+
+
+def open_source(
+    spec: str | Path,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    fps: float = 30.0,
+    settings: Any = None,
+    exposure: float | None = None,
+    queue: int = 1,
+    max_slip: float | None = None,
+) -> Any:
+    """The FrameSource a spec names (:func:`source_kind`), asked for ``settings`` (a
+    ``tracker.camera_settings.CameraSettings``; None: none). A key the source cannot honour
+    raises CameraError naming the key and the source:
+
+    - OpenCV (UVC): ``exposure_us`` (manual exposure; V4L2 in 100 us steps), ``frame_rate``,
+      ``pixel_format = "Mono8"``, ``trigger = "free"``, ``stamps = "host"``; needs width and
+      height; ``exposure`` is the older key in the backend's own units;
+    - pylon: every key (:class:`tracker.pylon_source.PylonSource`), ``queue`` frames kept,
+      ``max_slip`` as there;
+    - recording: none (its frames are what they were).
+    """
+    from tracker.camera_settings import CameraSettings, refuse
+
+    settings = settings or CameraSettings()
+    s = str(spec)
+    kind = source_kind(s)
+    if kind == "pylon":
+        from tracker.pylon_source import PylonSource
+
+        extra = {} if max_slip is None else {"max_slip": max_slip}
+        return PylonSource(s, settings=settings, width=width, height=height, queue=queue, **extra)
+    if kind == "opencv":
+        refuse(settings, s, "OpenCV (UVC)", OPENCV_HONOURS)
         if width is None or height is None:
             raise FrameError(f"{s}: a live camera needs width and height")
         device: int | str = int(s.split(":", 1)[1]) if s.startswith("camera:") else s
-        return LiveCameraSource(device, width=width, height=height, fps=fps)
+        if settings.exposure_us is not None:
+            exposure = settings.exposure_us / V4L2_EXPOSURE_UNIT_US
+        rate = settings.frame_rate or fps
+        return LiveCameraSource(device, width=width, height=height, fps=rate, exposure=exposure)
+    refuse(settings, s, "recording", {})
     return RecordingSource(s, width=width, height=height)

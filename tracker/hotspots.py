@@ -45,6 +45,9 @@ class HotSpotConfig:
     forget_time: float = 1.0  # a spot (candidate or learned) unseen this long is forgotten
     max_spots: int = 4096  # candidates kept at most (the oldest are dropped first)
     raster: float = 0.0005  # m: cell of the raster the zones are looked up in
+    # m: a spot's own blob this close to it is the reflection alone (nothing merged into it);
+    # an LED merging in pulls the centroid off by millimetres
+    clean: float = 0.002
 
     def __post_init__(self) -> None:
         if not (self.radius > 0 and self.learn_time > 0 and self.forget_time > 0):
@@ -71,6 +74,8 @@ class HotSpots:
         self._raster_origin = np.zeros(2)
         self._raster_size = (0, 0)
         self._zones()
+        self._merged_c, self._merged_r = self._zone_c, self._zone_r
+        self._own_spots = np.zeros(0, dtype=bool)  # per learned spot: its blob seen (match)
 
     @property
     def spots(self) -> np.ndarray:
@@ -155,8 +160,52 @@ class HotSpots:
         return (j >= 0) & (self.blinked[np.maximum(j, 0)] >= t - within)
 
     def match(self, xy: np.ndarray) -> np.ndarray:
-        """(m,) bool: blobs at ``xy`` (m, 2) inside a learned hot spot's zone."""
-        return self.in_zone(xy)
+        """(m,) bool: the blobs at ``xy`` (m, 2) m that are a learned reflection this frame: per
+        learned spot the blob nearest to it, when inside its zone (one blob per spot at most).
+        Another blob in the zone is a light of its own beside the reflection (a robot's LED
+        next to a glare patch: campaign issue 17 had a robot put down with its R LED 28 mm
+        from a glare patch whose zone reached 35 mm; every blob in the zone was hot, so the
+        robot never started a track nor counted as a robot, and was driven into).
+        Also notes, for :meth:`masked`, the spots whose own blob is missing or has moved off
+        the spot by more than ``clean`` this frame: something merged into them."""
+        m = xy.shape[0]
+        hot = np.zeros(m, dtype=bool)
+        c, r = self._zone_c, self._zone_r
+        self._merged_c, self._merged_r = c, r  # no blob: every spot may hide a merged LED
+        self._own_spots = np.zeros(c.shape[0], dtype=bool)
+        if c.shape[0] == 0:
+            return hot
+        if m == 0:
+            return hot
+        pts = np.ascontiguousarray(xy, dtype=np.float64)
+        j = nearest_within(pts, np.ascontiguousarray(c), float(r.max()))
+        d = np.linalg.norm(pts[np.maximum(j, 0)] - c, axis=1)
+        own = (j >= 0) & (d <= r)
+        if own.any():
+            zone = self.in_zone(pts[j[own]])
+            hot[j[own][zone]] = True
+            own[np.flatnonzero(own)[~zone]] = False
+        self._own_spots = own
+        merged = ~own | (d > self.cfg.clean)
+        self._merged_c, self._merged_r = c[merged], r[merged]
+        return hot
+
+    def masked(self, places: np.ndarray) -> np.ndarray:
+        """(p,) bool: places (p, 2) m where a lit LED could not be seen as a blob of its own
+        this frame: inside the zone of a learned spot whose own blob is missing or pulled off
+        it (:meth:`match`, called first for the frame): an LED there merged with the
+        reflection. A zone whose reflection sits clean on its spot hides nothing: a C LED
+        missing beside it is off."""
+        out = self.in_zone(places)
+        if not out.any():
+            return out
+        c, r = self._merged_c, self._merged_r
+        if c.shape[0] == 0:
+            return np.zeros(places.shape[0], dtype=bool)
+        sel = np.flatnonzero(out)
+        d = np.linalg.norm(places[sel, None, :] - c[None], axis=2)
+        out[sel] = (d <= r[None]).any(axis=1)
+        return out
 
     def update(
         self,
@@ -175,6 +224,12 @@ class HotSpots:
         self._frame_times.append(t)
         while self._frame_times and self._frame_times[0] < t - cfg.learn_time - 1.0:
             self._frame_times.pop(0)
+        # a learned spot with its own blob this frame (match(): the nearest blob in its zone,
+        # also one an LED merged into, pulled off the spot) is there
+        own = getattr(self, "_own_spots", np.zeros(0, dtype=bool))
+        if own.size and own.size == int(self.learned.sum()):
+            self.last[np.flatnonzero(self.learned)[own]] = t
+        self._own_spots = np.zeros(0, dtype=bool)
         used = ~stray
         if used.any() and self.xy.shape[0]:
             # the light was there: a steady LED a track takes now and then does not blink
@@ -207,11 +262,12 @@ class HotSpots:
             prev = self._frame_times[-2] if len(self._frame_times) > 1 else -np.inf
             self.blinked[uniq[self.last[uniq] < prev]] = t
             self.last[uniq] = t
-            restart = uniq[reset[src]]
-            zones_changed |= bool(self.learned[restart].any())
+            # a robot's LED on a candidate restarts its count; a learned spot stays learned (a
+            # robot driving over a reflection unlearned it, and parked beside it the robot's
+            # LED and the reflection merged into a blob read as an LED: issue 17)
+            restart = uniq[reset[src] & ~self.learned[uniq]]
             self.first[restart] = t
             self.frames[restart] = 1
-            self.learned[restart] = False
         # a blob at a robot's place is a candidate too (its count restarts every frame, it is
         # never learned): ``blinking`` then knows whether it blinks
         new = ~hit

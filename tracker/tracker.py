@@ -156,6 +156,7 @@ class Tracker:
         dv = self._to_arena(centre + [0.0, h]) - self._to_arena(centre - [0.0, h])
         self._jacobian = np.stack([du[0], dv[0]], axis=1) / (2 * h)  # d(x, y) / d(u, v), m/px
         self.stages: StageClock | None = None  # time_stages()
+        self._gone = np.zeros((0, 4))  # tracks lost lately: [x, y, theta, stamp lost]
 
     def time_stages(self, clock: StageClock | None) -> None:
         """Time every frame's stages with ``clock`` (None: stop): after ``process``,
@@ -225,7 +226,7 @@ class Tracker:
             if st is not None:
                 st.lap("to_arena")
         hot = self.hot_spots.match(xy)
-        samples, born, lost, used = self.tracks.step(stamp, xy, hot, self.hot_spots.in_zone)
+        samples, born, lost, used = self.tracks.step(stamp, xy, hot, self.hot_spots.masked)
         if st is not None:
             st.lap("tracks")
         if image is not None:
@@ -234,20 +235,46 @@ class Tracker:
             pairs = self.tracks.pairs
             robot_end = np.zeros(xy.shape[0], dtype=bool)
             if len(pairs):
-                with_c = (pairs.c_a >= 0) | (pairs.c_b >= 0)
+                # the ends of every R/F pair off the learned spots, with C beside it or not: a
+                # robot whose C is never seen (covered, unreadable) is a pair without C, and
+                # its R and F were learned after learn_time (issue 17). Two reflections 36 mm
+                # apart stay an anonymous robot (an obstacle), not a robot hidden for good.
+                with_c = ((pairs.c_a >= 0) | (pairs.c_b >= 0)) | ~pairs.hot_end
                 robot_end[pairs.ends[with_c].ravel()] = True
                 # the blobs at a pair's C places too: a robot standing still and not yet
                 # identified would otherwise have its C LED learned after learn_time, then its
                 # C is unreadable in the zone (no ID, ever) and its R and F follow
                 for c in (pairs.c_a, pairs.c_b):
                     robot_end[c[(c >= 0) & ~pairs.hot_end]] = True
-            robot_end |= self._near_lost_robots(xy)
+            robot_end |= self._near_lost_robots(xy, stamp)
+            # and the blobs around a robot detected by one end: the LED that merged with a
+            # reflection is a stray there, and must not be learned while the robot stands
+            robot_end |= self._near_partial(xy)
             # and the LEDs of an unidentified robot remembered there (tracker.unidentified)
             robot_end |= self.unidentified.near(xy)
             self.hot_spots.update(stamp, xy, ~used, robot_end, self._arena_cov(blobs, ~used))
             if st is not None:
                 st.lap("hot_spots")
+        # a track lost this frame: where its robot was last detected, remembered below while
+        # a blinking blob (its C) is still there (tracker.unidentified)
+        gone = np.column_stack([self.tracks.pos[lost], self.tracks.theta[lost]])
         self._retire(lost)
+        free = blink = None
+        if image is not None:
+            free = xy[~(hot | used)]  # blobs no track took, off the hot spots
+            blink = self.hot_spots.blinking(free, stamp, C_BLINK_WITHIN)
+            # a robot seen by R and C alone (F merged with a reflection, or occluded) starts a
+            # track too, so that its ID is read and it is identified although it never shows
+            # an R/F pair (issue 17)
+            rc = self._r_and_c(free, blink, np.zeros((0, 3)), both=False)
+            if rc.shape[0]:
+                more = self.tracks.birth(stamp, rc)
+                if more.size:
+                    if samples.size < self.tracks.capacity:
+                        pad = np.full(self.tracks.capacity - samples.size, -1, np.int8)
+                        samples = np.concatenate([samples, pad])
+                    samples[more] = 1  # C is lit: it blinked and is seen now
+                    born = np.concatenate([born, more])
         if self.decoder.capacity < self.tracks.capacity:
             self.decoder.grow(self.tracks.capacity)
         self.decoder.reset(born)
@@ -256,11 +283,22 @@ class Tracker:
         if st is not None:
             st.lap("decode")
         anonymous = None
-        if image is not None:
-            free = xy[~(hot | used)]  # blobs no track took, off the hot spots
-            blink = self.hot_spots.blinking(free, stamp, C_BLINK_WITHIN)
+        if free is not None and blink is not None:
             found = self._anonymous(used)
             found = np.concatenate([found, self._r_and_c(free, blink, found)])
+            # a robot whose track was lost (its LEDs merged with a reflection, say: issue 17)
+            # is an anonymous robot where it was last detected once its C is seen blinking
+            # there (within C_BLINK_WITHIN of the loss: its C was its track's, and blinks
+            # anew as a free blob), then remembered while it blinks, instead of nothing
+            self._gone = np.concatenate(
+                [self._gone, np.column_stack([gone, np.full(len(gone), stamp)])]
+            )
+            self._gone = self._gone[self._gone[:, 3] >= stamp - C_BLINK_WITHIN]
+            if self._gone.shape[0]:
+                near = np.linalg.norm(self._gone[:, None, :2] - free[None, blink], axis=2)
+                there = (near < self.unidentified.cfg.reach).any(axis=1)
+                found = np.concatenate([found, self._gone[there, :3]])
+                self._gone = self._gone[~there]
             # its LEDs are still there: an untaken blob within reach that blinked lately (C's
             # code). A steady one is a reflection: campaign episode 149 had a robot picked up
             # beside a reflection, the reflection (kept unlearned by the memory) kept the
@@ -271,7 +309,7 @@ class Tracker:
             st.lap("report")
         return out
 
-    def _near_lost_robots(self, xy: np.ndarray) -> np.ndarray:
+    def _near_lost_robots(self, xy: np.ndarray, stamp: float) -> np.ndarray:
         """(b,) bool: blobs within ``LOST_ROBOT_REACH`` of where a robot off its track was last
         seen. A robot whose track is lost stands still there (the planner stops it), and its
         LEDs, strays now, must not be learned as reflections: campaign episode 34 had a robot
@@ -286,9 +324,30 @@ class Tracker:
             return np.zeros(xy.shape[0], dtype=bool)
         at = self.last_pose[lost, :2]  # (l, 2) m
         d = np.linalg.norm(xy[:, None, :] - at[None, :, :], axis=2)
+        near = d < LOST_ROBOT_REACH
+        # only while the robot is still there: a blob near it blinks (C's code) or an R/F pair
+        # lies there (C hidden). A robot picked up takes both away, and a reflection beside
+        # where it stood is learned again (else it stayed a stray for good)
+        there = (near & self.hot_spots.blinking(xy, stamp, C_BLINK_WITHIN)[:, None]).any(axis=0)
+        pairs = self.tracks.pairs
+        if len(pairs):
+            dp = np.linalg.norm(pairs.mid[:, None, :] - at[None, :, :], axis=2)
+            there |= (dp < LOST_ROBOT_REACH).any(axis=0)
+        return (near & there[None, :]).any(axis=1)
+
+    def _near_partial(self, xy: np.ndarray) -> np.ndarray:
+        """(b,) bool: blobs within ``LOST_ROBOT_REACH`` of a track detected by one end in this
+        frame (tracker.tracks: its other LED merged with a reflection or hidden)."""
+        tr = self.tracks
+        sel = tr.partial[: tr.capacity] & tr.alive
+        if not sel.any() or xy.shape[0] == 0:
+            return np.zeros(xy.shape[0], dtype=bool)
+        d = np.linalg.norm(xy[:, None, :] - tr.pos[sel][None], axis=2)
         return d.min(axis=1) < LOST_ROBOT_REACH
 
-    def _r_and_c(self, pts: np.ndarray, blink: np.ndarray, found: np.ndarray) -> np.ndarray:
+    def _r_and_c(
+        self, pts: np.ndarray, blink: np.ndarray, found: np.ndarray, *, both: bool = True
+    ) -> np.ndarray:
         """(a, 3) robots seen only by their R and C LEDs: two of ``pts`` (m, 2) m (the blobs no
         track took, off the hot spots), ``c_offset`` apart (+- ``c_tolerance``), one of them
         blinking (``blink`` (m,) bool, tracker.hotspots: C's code; a reflection is steady).
@@ -297,7 +356,8 @@ class Tracker:
         all (tests/tracker/test_unidentified.py). The
         blinking blob is C: the robot's centre is ``led_spacing / 2`` from R along R->F, which
         is C->R turned by -90 degrees; both readings when both blink. Leaves out those within
-        ``birth_clearance`` of ``found`` (a, 3) or of a track seen now."""
+        ``birth_clearance`` of ``found`` (a, 3) or of a track seen now. ``both=False``: only
+        the pairs of which exactly one blob blinks (a track is born from those)."""
         cfg = self.tracks.cfg
         if pts.shape[0] < 2:
             return np.zeros((0, 3))
@@ -308,6 +368,8 @@ class Tracker:
         pairs = pairs[np.abs(d - cfg.c_offset) <= cfg.c_tolerance]
         if pairs.shape[0] == 0:
             return np.zeros((0, 3))
+        if not both:  # only the unambiguous: exactly one end blinks
+            pairs = pairs[blink[pairs[:, 0]] != blink[pairs[:, 1]]]
         # (R, C) readings: C is a blinking end
         rc = np.concatenate([pairs[blink[pairs[:, 1]]], pairs[blink[pairs[:, 0]]][:, ::-1]])
         if rc.shape[0] == 0:

@@ -20,13 +20,13 @@ coast and are dropped after ``max_coast`` seconds; unmatched pairs with C start 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numba import njit
 from scipy.optimize import linear_sum_assignment
 
-from tracker.grid import cell_lists, nearest_in_cells
+from tracker.grid import cell_lists, nearest_in_cells, nearest_within
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,13 @@ class TrackConfig:
     smoothing: float = 0.5  # weight of the newest velocity / turn-rate measurement
     birth_clearance: float = 0.05  # no new track this close to an existing one
     hot_coast: float = 0.2  # a track on a hot spot coasts this long before it takes the pair
+    # a track without its pair is detected by one LED this close to where it predicts it
+    # (< half the R-C distance: C is never taken for R)
+    partial_gate: float = 0.005
+    partial_c_gate: float = 0.010  # ... and its C this close to where the heading puts it
+    partial_c_span: float = 0.0015  # ... at its distance from that LED (15 or 39 mm) +- this
+    # a blob this close to where a pair's robot R would be if the pair were its C and F
+    fc_tolerance: float = 0.005
 
     def __post_init__(self) -> None:
         if not 0 < self.spacing_tolerance < self.led_spacing:
@@ -160,6 +167,35 @@ def _pair_search(xy, spacing, tolerance, c_offset, c_tolerance):
     return ends, mid, axis, expect, idx
 
 
+# C -> R in a frame where C -> F is the x axis: C (-18, 15) mm, F (18, 0), R (-18, 0) in the body
+_FC = np.array([36.0, -15.0]) / np.hypot(36.0, -15.0)
+_ROT_CR = np.array([[_FC[0], _FC[1]], [-_FC[1], _FC[0]]]) @ np.array([0.0, -1.0])
+
+
+def _c_and_f(xy: np.ndarray, ends: np.ndarray, cfg: TrackConfig) -> np.ndarray:
+    """(k,) bool: candidate pairs (blob indices ``ends`` (k, 2) into ``xy`` (m, 2) m) that are
+    a robot's C and F (39 mm apart; an F whose blob merged with a reflection is pulled a few
+    mm, into the R/F spacing), told by a third blob where that robot's R would then be: 15 mm
+    from the C end, at 67 degrees from the C -> F axis (R -> C is perpendicular to R -> F).
+    Such a pair taken as R/F put a track 9 mm and 19 degrees off its robot, which it followed
+    from then on (issue 17, the paper show with seed 1207)."""
+    a, b = xy[ends[:, 0]], xy[ends[:, 1]]
+    u = b - a
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    cr = cfg.c_offset
+    rc, rs = _ROT_CR
+    # a is C, b is F: R = a + c_offset * (u turned); b is C, a is F: R = b + c_offset * (-u turned)
+    turn = lambda v: np.column_stack([rc * v[:, 0] - rs * v[:, 1], rs * v[:, 0] + rc * v[:, 1]])  # noqa: E731
+    r_at = np.concatenate([a + cr * turn(u), b + cr * turn(-u)])
+    j = nearest_within(np.ascontiguousarray(xy), np.ascontiguousarray(r_at), cfg.fc_tolerance)
+    k = ends.shape[0]
+    # and that R is an R/F spacing from the F end (give or take the pull)
+    f_end = np.concatenate([b, a])
+    d = np.linalg.norm(xy[np.maximum(j, 0)] - f_end, axis=1)
+    hit = (j >= 0) & (np.abs(d - cfg.led_spacing) <= cfg.spacing_tolerance + cfg.fc_tolerance)
+    return hit[:k] | hit[k:]
+
+
 def find_pairs(
     xy: np.ndarray,
     cfg: TrackConfig,
@@ -194,7 +230,7 @@ def find_pairs(
     c_b = np.where(at_b, idx[k:], -1).astype(np.int64)
     c_side = np.where(at_a & ~at_b, 1, np.where(at_b & ~at_a, -1, 0)).astype(np.int64)
     c_blob = np.where(c_side == 1, c_a, np.where(c_side == -1, c_b, -1)).astype(np.int64)
-    return Pairs(
+    out = Pairs(
         ends,
         mid,
         axis,
@@ -206,6 +242,15 @@ def find_pairs(
         on_hot[k:],
         hot[ends].any(axis=1),
     )
+    # a pair without a C beside it may be a robot's C and F (_c_and_f): dropped then
+    no_c = (c_a < 0) & (c_b < 0)
+    if no_c.any():
+        fc = np.zeros(k, dtype=bool)
+        fc[no_c] = _c_and_f(xy, ends[no_c], cfg)
+        if fc.any():
+            keep = ~fc
+            out = Pairs(*(getattr(out, f.name)[keep] for f in fields(Pairs)))
+    return out
 
 
 @njit(cache=True)
@@ -291,6 +336,7 @@ class TrackManager:
         self.pairs = _no_pairs()
         self.pair_slot = np.zeros(0, dtype=np.int64)
         self.seen = np.zeros(capacity, dtype=bool)
+        self.partial = np.zeros(capacity, dtype=bool)  # detected by one end this frame
         self._born_pairs = np.zeros(0, dtype=np.int64)
 
     def _alloc(self, capacity: int) -> None:
@@ -362,12 +408,20 @@ class TrackManager:
             self._update(slots, pairs, cols, t, pred_theta[slots], samples, used)
             matched_pairs[cols] = True
             self.pair_slot[cols] = slots
+        # tracks without their pair: detected by one end (and C) when those are there
+        self.partial = np.zeros(self.capacity, dtype=bool)
+        unmatched = np.setdiff1d(live, self.pair_slot[self.pair_slot >= 0])
+        if unmatched.size and xy.shape[0]:
+            self._partial(unmatched, xy, hot, in_hot_zone, t, pred_pos, pred_theta, samples, used)
         # unmatched tracks coast; drop the ones unseen for too long
         lost = np.flatnonzero(self.alive & (t - self.t_seen > cfg.max_coast))
         born = self._births(pairs, matched_pairs, used, t)  # (lost slots are not reused yet)
         self.alive[lost] = False
         if samples.size < self.capacity:  # the slots grew for the births
             samples = np.concatenate([samples, np.full(self.capacity - samples.size, -1, np.int8)])
+        if self.partial.size < self.capacity:  # the slots grew for the births
+            pad = np.zeros(self.capacity - self.partial.size, dtype=bool)
+            self.partial = np.concatenate([self.partial, pad])
         samples[born] = 1  # a track is born from a pair with C lit
         self.pair_slot[self._born_pairs] = born
         self.seen = self.alive & (self.t_seen == t)  # detected now (not coasting on a hot spot)
@@ -423,6 +477,160 @@ class TrackManager:
         self.pos[slots] = mid
         self.theta[slots] = theta
         self.t_seen[slots] = t
+
+    def _partial(
+        self,
+        slots: np.ndarray,
+        xy: np.ndarray,
+        hot: np.ndarray | None,
+        in_hot_zone: Callable[[np.ndarray], np.ndarray] | None,
+        t: float,
+        pred_pos: np.ndarray,
+        pred_theta: np.ndarray,
+        samples: np.ndarray,
+        used: np.ndarray,
+    ) -> None:
+        """Tracks ``slots`` whose R/F pair was not found this frame, detected by one end: a free
+        blob (no track's, not a reflection) within ``partial_gate`` of where the prediction
+        puts R (else F). A robot standing with one LED merged into a reflection (its centroid
+        pulled off by 21 mm: no pair) keeps its track and its ID (issue 17: a robot stopped
+        beside a glare patch coasted, was lost after 0.5 s and was never identified again).
+        With R, C seen at its place (``partial_gate``) gives the heading (C -> R turned by
+        -90 degrees) and the C sample 1; without C the heading is the prediction and the
+        sample 0 (or unknown where ``in_hot_zone`` says an LED could merge). Updates the
+        slots' pose, velocity, turn rate and ``t_seen``; marks the blobs ``used`` and the
+        slots in ``partial``."""
+        cfg = self.cfg
+        free = ~used if hot is None else ~(used | np.asarray(hot, bool))
+        idx = np.flatnonzero(free)
+        if idx.size == 0:
+            return
+        pts = np.ascontiguousarray(xy[idx], dtype=np.float64)
+        th = pred_theta[slots]
+        ahead = np.column_stack([np.cos(th), np.sin(th)])
+        left = np.column_stack([-ahead[:, 1], ahead[:, 0]])
+        half = 0.5 * cfg.led_spacing
+        r_at = pred_pos[slots] - half * ahead
+        f_at = pred_pos[slots] + half * ahead
+        jr = nearest_within(pts, r_at, cfg.partial_gate)
+        jf = nearest_within(pts, f_at, cfg.partial_gate)
+        jf[jr >= 0] = -1  # R first
+        ok = (jr >= 0) | (jf >= 0)
+        if not ok.any():
+            return
+        slots, jr, jf, ahead, left, th = slots[ok], jr[ok], jf[ok], ahead[ok], left[ok], th[ok]
+        # R measured (or from F along the predicted heading)
+        r_meas = np.where(
+            (jr >= 0)[:, None],
+            pts[np.maximum(jr, 0)],
+            pts[np.maximum(jf, 0)] - cfg.led_spacing * ahead,
+        )
+        c_at = r_meas + cfg.c_offset * left
+        # C near where the heading puts it (wider than the anchor's gate: a turn the
+        # prediction missed swings C about the anchor), at its distance from the anchor
+        jc = nearest_within(pts, c_at, cfg.partial_c_gate)
+        anchor = np.where(jr >= 0, jr, jf)
+        jc[jc == anchor] = -1
+        if (jc >= 0).any():
+            span = np.where(jr >= 0, cfg.c_offset, np.hypot(cfg.led_spacing, cfg.c_offset))
+            gap = np.linalg.norm(pts[np.maximum(jc, 0)] - pts[anchor], axis=1)
+            # (1.5 mm: R is 36 mm from F, C 39 mm; centroids are good to a few tenths)
+            jc[np.abs(gap - span) > cfg.partial_c_span] = -1
+        # one blob for one track: the first in slot order keeps it
+        taken = np.concatenate([anchor, jc[jc >= 0]])
+        if np.unique(taken).size < taken.size:
+            seen_blob: set[int] = set()
+            keep = np.ones(slots.size, dtype=bool)
+            for n in range(slots.size):
+                mine = [int(anchor[n])] + ([int(jc[n])] if jc[n] >= 0 else [])
+                if seen_blob.intersection(mine):
+                    keep[n] = False
+                else:
+                    seen_blob.update(mine)
+            slots, jr, jf, jc, anchor = slots[keep], jr[keep], jf[keep], jc[keep], anchor[keep]
+            ahead, left, th, r_meas, c_at = (
+                ahead[keep],
+                left[keep],
+                th[keep],
+                r_meas[keep],
+                c_at[keep],
+            )
+        theta = th.copy()
+        with_c = (jc >= 0) & (jr >= 0)
+        if with_c.any():
+            dc = pts[jc[with_c]] - r_meas[with_c]
+            dc /= np.linalg.norm(dc, axis=1, keepdims=True)
+            theta[with_c] = np.arctan2(-dc[:, 0], dc[:, 1])  # C -> R turned by -90 degrees
+        f_c = (jc >= 0) & (jr < 0)
+        if f_c.any():
+            # F -> C points at theta + atan2(15, -36) (C sits at (-18, 15) mm, F at (18, 0))
+            dfc = pts[jc[f_c]] - pts[jf[f_c]]
+            theta[f_c] = np.arctan2(dfc[:, 1], dfc[:, 0]) - np.arctan2(
+                cfg.c_offset, -cfg.led_spacing
+            )
+            hd = np.column_stack([np.cos(theta[f_c]), np.sin(theta[f_c])])
+            r_meas[f_c] = pts[jf[f_c]] - cfg.led_spacing * hd
+        heading = np.column_stack([np.cos(theta), np.sin(theta)])
+        mid = r_meas + half * heading
+        sample = np.where(jc >= 0, 1, 0).astype(np.int8)
+        if in_hot_zone is not None:
+            masked = in_hot_zone(np.ascontiguousarray(c_at))
+            sample[(jc < 0) & masked] = -1
+        samples[slots] = sample
+        used[idx[anchor]] = True
+        used[idx[jc[jc >= 0]]] = True
+        theta = wrap_angle(theta)
+        dt = np.maximum(t - self.t_seen[slots], 1e-6)
+        a = cfg.smoothing
+        v_meas = (mid - self.pos[slots]) / dt[:, None]
+        w_meas = wrap_angle(theta - self.theta[slots]) / dt
+        self.vel[slots] += a * (v_meas - self.vel[slots])
+        self.omega[slots] += a * (w_meas - self.omega[slots])
+        self.pos[slots] = mid
+        self.theta[slots] = theta
+        self.t_seen[slots] = t
+        self.partial[slots] = True
+
+    def birth(self, t: float, poses: np.ndarray) -> np.ndarray:
+        """New tracks at ``poses`` (k, 3) [x, y, theta] m / rad, at rest, seen at ``t`` s (a
+        robot seen by R and C alone: the tracker's R-C detections); those within
+        ``birth_clearance`` of a live track or of an earlier one of ``poses`` are left out.
+        Returns their slots (the caller feeds their first C sample, lit, to the decoder)."""
+        cfg = self.cfg
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        if poses.shape[0] == 0:
+            return np.zeros(0, dtype=np.int64)
+        keep = np.ones(poses.shape[0], dtype=bool)
+        if self.alive.any():
+            pos, _ = self.predict(t)
+            d = np.linalg.norm(poses[:, None, :2] - pos[None, self.alive], axis=2)
+            keep &= d.min(axis=1) > cfg.birth_clearance
+        d = np.linalg.norm(poses[:, None, :2] - poses[None, :, :2], axis=2)
+        keep &= ~np.tril(d <= cfg.birth_clearance, k=-1).any(axis=1)
+        poses = poses[keep]
+        if poses.shape[0] == 0:
+            return np.zeros(0, dtype=np.int64)
+        free_slots = np.flatnonzero(~self.alive)
+        if free_slots.size < poses.shape[0]:
+            self.grow(max(2 * self.capacity, self.capacity + poses.shape[0]))
+            free_slots = np.flatnonzero(~self.alive)
+        slots = free_slots[: poses.shape[0]]
+        self.alive[slots] = True
+        self.pos[slots] = poses[:, :2]
+        self.vel[slots] = 0.0
+        self.theta[slots] = wrap_angle(poses[:, 2])
+        self.omega[slots] = 0.0
+        self.t_seen[slots] = t
+        self.born[slots] = t
+        if self.seen.size < self.capacity:
+            self.seen = np.concatenate([self.seen, np.zeros(self.capacity - self.seen.size, bool)])
+        if self.partial.size < self.capacity:
+            self.partial = np.concatenate(
+                [self.partial, np.zeros(self.capacity - self.partial.size, bool)]
+            )
+        self.seen[slots] = True
+        self.partial[slots] = True
+        return slots
 
     def _births(self, pairs: Pairs, matched: np.ndarray, used: np.ndarray, t: float) -> np.ndarray:
         cfg = self.cfg

@@ -73,9 +73,14 @@ class LabRun:
     def session(self) -> Any:
         return self.run.session
 
-    def start(self, timeout: float = 60.0) -> None:
+    def start(self, timeout: float | None = None) -> None:
         """Open the listening session and start every node; raises RuntimeError (after shutting
-        down what started) when a node does not come up."""
+        down what started) when a node does not come up (within ``timeout`` s; default
+        swarmstage.warm.start_timeout: longer while the kernels are not compiled yet)."""
+        from swarmstage.warm import start_timeout
+
+        if timeout is None:
+            timeout = start_timeout()
         run = self.run
         run.open()
         self._wall0 = time.monotonic()
@@ -147,6 +152,9 @@ class LabRun:
             "stale_ticks": s.stale_ticks,
             "operator_stops": s.operator_stops,
         }
+        camera = self.run.threads.get("camera")
+        if camera is not None and camera.core is not None:
+            extra["camera"] = camera.core.stats()  # frames, dropped, reconnects, longest gap
         self._result = measure.result(wall_time=wall, extra=extra)
         return self._result
 

@@ -26,6 +26,7 @@ from swarmstage.progress import Progress
 from swarmstage.runner import NodeThread, Run
 from swarmstage.simulation import SimOptions, add_obstacle_figures, make_world
 from swarmstage.stack import Stack
+from swarmstage.warm import start_timeout
 
 log = logging.getLogger(__name__)
 
@@ -118,7 +119,7 @@ def _run_sim(
     camera = sim_camera(stack, options)
     run = Run(stack, log_dir=log_dir)
     wall0 = time.monotonic()
-    session = run.open()
+    session = run.open(join_router=nodes == "elsewhere")  # `swarmstage node sim` + a router
     reason = "error"
     sim = None
     try:
@@ -147,7 +148,7 @@ def _run_sim(
                 run.spawn(name, *(["--port", port] if port else []))
         if record or serve_port:
             run.start("monitor", record=record, serve=serve_port)
-        run.wait_ready(60.0)
+        run.wait_ready(start_timeout())
         monitor = run.core("monitor")
         if monitor is not None:
             sim.monitor = monitor.monitor
@@ -156,17 +157,21 @@ def _run_sim(
         ctx = SimContext(stack, sim, run)
         steps = len(show.show.steps)
 
+        sim.events.reflections = reflection_points(camera)  # "beside-reflection" put-downs
+
         def hook(tick: int, t: float) -> None:
+            m = ctx.measure
+            if m is not None:  # events timed from a step's start, as the listener sees it
+                sim.events.at_step(m.step, t)
             if on_tick is not None:
                 on_tick(ctx, tick, t)
             if progress is not None:
-                m = ctx.measure
                 step = m.step if m is not None else -1
                 progress.update(t, step, steps, m.names.get(step, "") if m is not None else "")
 
-        sim.wait_ready((*LOOP_NODES, "measure"), timeout=60.0)
+        sim.wait_ready((*LOOP_NODES, "measure"), timeout=start_timeout())
         node.wait_matched(stack.keys.truth, 10.0)  # the listener hears tick 0
-        sim.run(max_time=max_time(options, show), responder_timeout=60.0, on_tick=hook)
+        sim.run(max_time=max_time(options, show), responder_timeout=start_timeout(), on_tick=hook)
         _wait_measured(run, sim.last_tick)
         reason = "show over" if sim.finished else "time up"
     finally:
@@ -239,6 +244,16 @@ def sim_camera(stack: Stack, options: SimOptions) -> Any:
     # the static obstacles and the intruders, dark in every frame (section 13)
     camera.set_scene(stack.show.show.obstacle_polygons, Intruders(options.intruders))
     return camera
+
+
+def reflection_points(camera: Any) -> np.ndarray:
+    """(k, 2) arena m (the LED plane) of the simulated camera's static reflections (its hot
+    spots; none under the ideal profile), where a "beside-reflection" perturbation puts robots
+    down."""
+    renderer = getattr(camera, "_realistic", None)
+    if renderer is None or not len(renderer.hot_spot_centres):
+        return np.zeros((0, 2))
+    return np.asarray(camera.render_model.pixels_to_arena(renderer.hot_spot_centres), np.float64)
 
 
 def run_full(
@@ -315,6 +330,9 @@ def _safety(run: Run) -> dict[str, int] | None:
         "coast_hold_ticks": int(planner.coast_holds),
         "obstacle_ticks": int(planner.obstacle_ticks),
         "obstacles_dropped": int(planner.obstacles_dropped),
+        # anonymous disks the tracker stopped publishing, kept where seen (section 13)
+        "remembered_ticks": int(planner.remembered_ticks),
+        "remembered_max": int(planner.remembered_max),
         "obstacles_behind": int(planner.obstacles_behind),
     }
 

@@ -12,7 +12,7 @@ import platform
 import time
 from typing import Any
 
-SECTIONS = ("planner", "avoidance", "tracker", "radio", "bus", "ideal", "fullloop")
+SECTIONS = ("planner", "avoidance", "tracker", "radio", "bus", "ideal", "fullloop", "camera")
 
 
 def run_all(sections: tuple[str, ...] = SECTIONS, *, quick: bool = False) -> dict[str, Any]:

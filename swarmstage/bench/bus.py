@@ -1,4 +1,5 @@
-"""`swarmstage bench` section "bus": payload encode/decode, loopback latency, lockstep rate.
+"""`swarmstage bench` section "bus": payload encode/decode, loopback latency, lockstep rate,
+the full loop's frame -> SSR1 latency over plain TCP beside mutual TLS (``mtls``).
 
 All figures are medians (and p99 for latencies) in milliseconds, with ``n`` samples stated.
 Latency is publish -> subscriber callback (decoded), two zenoh sessions of one process on
@@ -187,12 +188,48 @@ def end_to_end(quick: bool) -> dict[str, Any]:
     return out
 
 
+def mtls_pair(quick: bool) -> dict[str, Any]:
+    """The full simulated loop (10 robots) over plain TCP and over mutual TLS with the role
+    certificates and the access-control policy (docs/bus.md "Security"), one after the other
+    in the same bench run: frame -> SSR1 latency median and p99 of each, and their ratio."""
+    import tempfile
+
+    from swarmstage.backends.sim import run_sim
+    from swarmstage.config import load_robot_type
+    from swarmstage.security.certs import init_ca
+    from swarmstage.shows import load_show
+    from swarmstage.simulation import SimOptions
+    from swarmstage.stack import Stack
+
+    robot = load_robot_type("epuck")
+    n, duration = 10, (6.0 if quick else 20.0)
+    show = load_show("paper", robots=n)
+    out: dict[str, Any] = {"robots": n, "sim_s": duration}
+    with tempfile.TemporaryDirectory() as tmp:
+        init_ca(tmp)
+        for name, certs in (("tcp", None), ("mtls", tmp)):
+            stack = Stack.for_sim(robot, show, n, seed=0, endpoint=loopback_endpoint())
+            result = run_sim(stack.secured(certs), SimOptions(seed=0, duration=duration))
+            out[name] = {
+                "latency_ms": result.extra["latency_ms"],
+                "wall_s": result.wall_time,
+                "ticks_missed": result.extra["lockstep"]["missed"],
+                "contacts": result.contacts,
+            }
+    lat = {k: (out[k]["latency_ms"] or {}) for k in ("tcp", "mtls")}
+    if lat["tcp"].get("median") and lat["mtls"].get("median"):
+        out["median_ratio_mtls_over_tcp"] = lat["mtls"]["median"] / lat["tcp"]["median"]
+        out["p99_ratio_mtls_over_tcp"] = lat["mtls"]["p99"] / lat["tcp"]["p99"]
+    return out
+
+
 def run(quick: bool) -> dict[str, Any]:
     return {
         "codec": codec(quick),
         "latency": latency(quick),
         "lockstep": lockstep(quick),
         "end_to_end": end_to_end(quick),
+        "mtls": mtls_pair(quick),
     }
 
 

@@ -18,6 +18,35 @@ from typing import Any
 
 ROBOTS = 1000
 SHOW = "thousand"
+BIG_ROBOTS = 10000  # issue 21: the two-step show below, ten times Display Swarm's largest swarm
+
+# A two-step show of filled shapes for 10,000 robots: drawn for 50 in the 1.5 m arena, so loaded
+# for 10,000 it is scaled by sqrt(200) = 14.1 (a 21.2 m arena): a disk of radius 8.5 m, then a
+# ring of radii 3.5 and 9.9 m.
+TWO_STEP_SHOW = """
+name = "ten thousand"
+description = "a disk, then a ring"
+robots = 50
+
+[[step]]
+name = "disk"
+hold = 2.0
+  [[step.pattern]]
+  shape = "disk"
+  center = [0.0, 0.0]
+  radius = 0.6
+  color = [255, 190, 0]
+
+[[step]]
+name = "ring"
+hold = 2.0
+  [[step.pattern]]
+  shape = "ring"
+  center = [0.0, 0.0]
+  r_inner = 0.25
+  r_outer = 0.7
+  color = [30, 110, 255]
+"""
 
 _CHILD = """
 import json, resource, sys, time
@@ -89,7 +118,20 @@ def ideal_run(robots: int, show: str, duration: float | None = None) -> dict[str
     }
 
 
+def two_step_run(robots: int = BIG_ROBOTS, duration: float | None = None) -> dict[str, Any]:
+    """The ideal loop on TWO_STEP_SHOW (written to a temporary show file) for ``robots``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "two_step.toml")
+        with open(path, "w") as f:
+            f.write(TWO_STEP_SHOW)
+        out = ideal_run(robots, path, duration)
+    out["command"] = out["command"].replace(path, "two_step.toml")
+    out["realtime_target"] = 1.0
+    out["show"] = "swarmstage.bench.ideal.TWO_STEP_SHOW"
+    return out
+
+
 def run(quick: bool) -> dict[str, Any]:
     if quick:
         return {str(30): ideal_run(30, SHOW, duration=5.0)}
-    return {str(ROBOTS): ideal_run(ROBOTS, SHOW)}
+    return {str(ROBOTS): ideal_run(ROBOTS, SHOW), f"{BIG_ROBOTS} two-step": two_step_run()}

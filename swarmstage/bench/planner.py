@@ -34,10 +34,11 @@ def run(quick: bool) -> dict[str, Any]:
         out["goal_generation"][str(n)] = median_ms(
             lambda p=pattern, n=n: _uncached_goals(p, n), repeat=reps, warmup=0
         )
+    out["goal_generation_large"] = goal_generation_large(500 if quick else 10000)
     out["assignment"] = _assignment_section(quick)
     out["planner_step_crowd"] = {
-        str(n): planner_step_crowd(n, 3 if quick else 20, robot)
-        for n in ((50,) if quick else (1000,))
+        str(n): planner_step_crowd(n, 3 if quick else CROWD_TICKS[n], robot)
+        for n in ((50,) if quick else CROWD_SIZES)
     }
     out["show_load"] = _show_loads(quick)
     for n in sizes:
@@ -52,6 +53,32 @@ def run(quick: bool) -> dict[str, Any]:
             "planner_step_target_ms": 50.0,
         }
         out["vs_rvo2_at_1000"].update(_pyrvo_at(1000, robot, quick))
+    return out
+
+
+def goal_generation_large(n: int, shows: tuple[str, ...] = ("paper",)) -> dict[str, Any]:
+    """Seconds (wall and CPU, one run each from a cold goal cache) to generate n goals in a disk
+    (room for them at 1.3 times the hexagonal packing of min_goal_spacing) and for every step of
+    the shows (loaded for n robots; lines drawn as bands where they must be, as the planner
+    does); target 1 s (issue 21)."""
+    from planner.goals import fit_lines
+    from swarmstage.shows import load_show
+
+    robot = load_robot_type("epuck")
+    generate_goals([disk((0.0, 0.0), 1.0, (255, 0, 0))], 300, seed=0)  # kernels compiled
+    radius = 1.3 * math.sqrt(n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
+    cases = [("disk", (disk((0.0, 0.0), radius, (255, 0, 0)),))]
+    for name in shows:
+        show = load_show(name, robots=n, check_goals=False)
+        for k, step in enumerate(show.show.steps):
+            patterns = fit_lines(step.patterns, n, robot.min_goal_spacing, check=False)
+            cases.append((f"{name} step {k}", tuple(patterns)))
+    out: dict[str, Any] = {"goals": n, "target_s": 1.0}
+    for label, patterns in cases:
+        clear_cache()
+        c0, t0 = time.process_time(), time.perf_counter()
+        generate_goals(patterns, n, seed=0)
+        out[label] = {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
     return out
 
 
@@ -254,40 +281,70 @@ def _show_loads(quick: bool) -> dict[str, Any]:
 # ------------------------------------------------------------------------------------------
 # Planner.step beside RVO2 on the avoidance bench's moving crowd
 
+CROWD_SIZES = (1000, 3000, 10000)
+CROWD_TICKS = {1000: 60, 3000: 40, 10000: 25}  # timed ticks after the first five
 
-def planner_step_crowd(n: int, ticks: int, robot) -> dict[str, Any]:
-    """Planner.step (goals from a disk pattern, warm assignment, eq. 5, NH-ORCA) driving the
-    avoidance bench's crowd (swarmstage.bench.avoidance.crowd: a jittered grid that is to form
-    a disk) in closed loop by exact unicycle integration; RVO2 (pyrvo's do_step) steps the
-    same state on every tick (positions, the planner's velocities going into the tick, its
-    preferred velocities). The first five ticks (start-up, the cold assignment) are not timed;
-    the ratio is the median of per-tick ratios."""
-    from swarmstage.bench.avoidance import WARMUP_TICKS, crowd, rvo_simulator, unicycle
+
+def crowd_start(n: int, seed: int = 0) -> np.ndarray:
+    """(n, 3) poses of the avoidance bench's crowd (swarmstage.bench.avoidance.crowd: a
+    jittered 0.15 m grid, random headings) without its goals (which it assigns densely)."""
+    rng = np.random.default_rng(seed)
+    side = int(math.ceil(math.sqrt(n)))
+    grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:n] * 0.15
+    start = grid - grid.mean(axis=0) + rng.uniform(-0.02, 0.02, (n, 2))
+    heading = rng.uniform(-np.pi, np.pi, n)
+    return np.column_stack([start, heading])
+
+
+def planner_step_crowd(
+    n: int, ticks: int, robot, *, assigner=None, check_ticks: tuple[int, ...] = (0, 10)
+) -> dict[str, Any]:
+    """Planner.step (goals from a disk pattern, exact assignment, eq. 5, NH-ORCA) driving the
+    avoidance bench's crowd (a jittered grid that is to form a disk) in closed loop by exact
+    unicycle integration; RVO2 (pyrvo's do_step) steps the same state on every tick
+    (positions, the planner's velocities going into the tick, its preferred velocities).
+
+    The first tick (goals generated from a cold cache, the cold assignment, control) is timed
+    on its own; of the rest, the first five (start-up) are not timed; the ratio is the median
+    of per-tick ratios. On ``check_ticks`` the tick's assignment is checked: its cost against
+    scipy's linear_sum_assignment on the same positions and goals (n <= 3000; its time too),
+    and against the dense certificate over all n^2 pairs (planner.assign.dense_violation) at
+    every n. ``assigner``: a factory for the planner's assignment solver (default its own)."""
+    from swarmstage.bench.avoidance import WARMUP_TICKS, rvo_simulator, unicycle
 
     dt = robot.control_period
-    poses, _ = crowd(n, robot)
+    poses = crowd_start(n)
     # a disk with room for n goals at the minimum spacing (hexagonal packing, 30 % spare)
     radius = 1.3 * math.sqrt(n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
     planner = Planner(robot, seed=0)
+    if assigner is not None:
+        planner.assigner = assigner()
     planner.set_patterns([disk((0.0, 0.0), radius, (255, 0, 0))])
     sim = rvo_simulator(robot, n, dt)
     t_step: list[float] = []
     c_step: list[float] = []
     t_rvo: list[float] = []
     c_rvo: list[float] = []
+    checks: list[dict[str, Any]] = []
     changes = 0
-    for tick in range(WARMUP_TICKS + ticks):
+    first: dict[str, float] = {}
+    clear_cache()
+    for tick in range(1 + WARMUP_TICKS + ticks):
         vel = np.zeros((n, 2)) if planner.velocities is None else planner.velocities.copy()
         before = planner.reassignments
         c0 = time.process_time()
         t0 = time.perf_counter()
         cmds = planner.step(poses, tick * dt)
         t1 = time.perf_counter()
-        timed = tick >= WARMUP_TICKS
+        if tick == 0:
+            first = {"wall_s": t1 - t0, "cpu_s": time.process_time() - c0}
+        timed = tick > WARMUP_TICKS
         if timed:
             t_step.append(t1 - t0)
             c_step.append(time.process_time() - c0)
             changes += planner.reassignments - before
+        if tick in check_ticks:
+            checks.append(_check_tick(tick, poses[:, :2], planner))
         if sim is not None:
             for k in range(n):
                 sim.set_agent_position(k, (float(poses[k, 0]), float(poses[k, 1])))
@@ -303,13 +360,20 @@ def planner_step_crowd(n: int, ticks: int, robot) -> dict[str, Any]:
         poses = unicycle(poses, cmds.v, cmds.w, dt)
     step = np.asarray(t_step) * 1e3
     row: dict[str, Any] = {
+        "robots": n,
+        "first_tick": first,
+        "first_tick_target_s": 2.0,
         "planner_step": {
             "median_ms": float(np.median(step)),
             "p90_ms": float(np.percentile(step, 90)),
+            "max_ms": float(step.max()),
             "cpu_median_ms": float(np.median(c_step) * 1e3),
+            "cpu_max_ms": float(np.max(c_step) * 1e3),
             "repeat": int(step.size),
         },
         "goal_changes_per_robot_per_tick": changes / (n * ticks),
+        "checked_ticks": checks,
+        "every_checked_tick_optimal": all(c["optimal"] for c in checks),
     }
     if t_rvo:
         rvo = np.asarray(t_rvo) * 1e3
@@ -321,8 +385,37 @@ def planner_step_crowd(n: int, ticks: int, robot) -> dict[str, Any]:
         }
         row["planner_step_over_rvo2"] = float(np.median(step / rvo))
         row["planner_step_over_rvo2_cpu"] = float(np.median(c_step) / np.median(c_rvo))
-        row["planner_step_target"] = 10.0
+        row["planner_step_over_rvo2_target"] = 1.5
     else:
         row["rvo2_do_step"] = None
         row["rvo2"] = "pyrvo not installed (test extra)"
     return row
+
+
+def _check_tick(tick: int, positions: np.ndarray, planner: Planner) -> dict[str, Any]:
+    """The tick's assignment against the references (planner_step_crowd's docstring)."""
+    from planner.assign import dense_violation
+
+    goals = planner.goal_positions
+    chosen = planner.assignment
+    prices = getattr(planner.assigner, "prices", None)
+    assert goals is not None and chosen is not None
+    cost = assignment_cost(positions, goals, chosen)
+    out: dict[str, Any] = {"tick": tick, "cost_m2": cost}
+    optimal = True
+    if prices is not None:
+        t0 = time.perf_counter()
+        out["dense_certificate_violation_m2"] = dense_violation(positions, goals, chosen, prices)
+        out["dense_certificate_s"] = time.perf_counter() - t0
+        optimal = out["dense_certificate_violation_m2"] <= 1e-10
+    if positions.shape[0] <= 3000:
+        t0 = time.perf_counter()
+        ref = assign_goals(positions, goals)
+        out["scipy_s"] = time.perf_counter() - t0
+        out["scipy_cost_m2"] = assignment_cost(positions, goals, ref)
+        out["relative_cost_difference"] = abs(cost - out["scipy_cost_m2"]) / max(
+            out["scipy_cost_m2"], 1e-300
+        )
+        optimal = optimal and out["relative_cost_difference"] <= 1e-12
+    out["optimal"] = bool(optimal)
+    return out

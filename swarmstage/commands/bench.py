@@ -14,7 +14,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--section",
         action="append",
-        help="only these sections (planner, avoidance, tracker, radio, bus, ideal, fullloop)",
+        help="only these sections (planner, avoidance, tracker, radio, bus, ideal, fullloop, "
+        "camera)",
     )
     parser.add_argument("--quick", action="store_true", help="few repetitions (for tests)")
 

@@ -8,7 +8,7 @@ import argparse
 import signal
 import threading
 
-from swarmstage.commands.common import add_serve_argument
+from swarmstage.commands.common import add_certs_argument, add_serve_argument
 
 HELP = "run one node (tracker, planner, radio, sim, monitor) as its own process"
 
@@ -40,6 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="simulation: answer the sim's clock ticks instead of the wall clock",
     )
+    add_certs_argument(p)
     p.add_argument("--port", help="radio: serial port URL (default: the radio config's)")
     p.add_argument("--record", metavar="F.rrd", help="monitor: write a rerun recording")
     add_serve_argument(p, "monitor: serve rerun gRPC on 127.0.0.1:PORT")
@@ -56,14 +57,14 @@ def build_stack(args: argparse.Namespace):
     if args.config:
         from swarmstage.lab_config import load_lab
 
-        return Stack.for_lab(load_lab(args.config), endpoint=args.endpoint)
+        return Stack.for_lab(load_lab(args.config), endpoint=args.endpoint).secured(args.certs)
     robot = load_robot_type(args.robot_type)
     # with the goal check, as the run's own process loads it: lines too crowded for the
     # robots become the same bands (planner.goals.fit_lines) in every process of the run
     show = load_show(args.show, robots=args.robots)
     stack = Stack.for_sim(
         robot, show, args.robots, seed=args.seed, endpoint=args.endpoint, camera=args.camera
-    )
+    ).secured(args.certs)
     if not args.lockstep:
         # a simulated fleet's nodes on the wall clock (no simulator's ticks to follow)
         stack = dataclasses.replace(stack, backend="lab")

@@ -1,7 +1,14 @@
-"""`swarmstage replay SOURCE`: run the tracker over a recording (docs/architecture.md section 9).
+"""`swarmstage replay SOURCE`: run the tracker over a recording (docs/architecture.md section 9),
+or ``swarmstage replay --camera FILE [--frames N | --duration S]`` over a live camera.
 
 SOURCE is a recording (a folder of PNG frames with ``frames.csv``, or an FFV1 video with its
-sidecar). ``--fleet`` / ``--arena`` override the config files; ``--poses-out F.csv`` writes one row
+sidecar). With ``--camera FILE`` the frames come from the live source FILE's ``[camera]`` table
+names (a lab config, or any TOML file with a ``[camera]`` table: ``source`` and the device keys
+of docs/lab.md), with those settings applied, until N frames or S seconds (or Ctrl-C); frame
+numbers are the camera's own counter from the first frame, so a dropped frame leaves a gap, and
+the summary says how many were dropped, the reconnects and the longest gap.
+
+``--fleet`` / ``--arena`` override the config files; ``--poses-out F.csv`` writes one row
 per robot whose ID is locked, per frame: ``frame,stamp,id,x,y,theta`` (arena metres, radians).
 With ``--record F.rrd`` the run is also logged to rerun: the camera frames with the detected
 robots, and the planner running dry (no radio) on the tracked poses at the control rate: its
@@ -12,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 import time
 from collections.abc import Iterable, Iterator
@@ -24,7 +32,14 @@ CSV_HEADER = ("frame", "stamp", "id", "x", "y", "theta")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("source", metavar="SOURCE", help="PNG folder with frames.csv, or a video")
+    parser.add_argument(
+        "source", metavar="SOURCE", nargs="?", help="PNG folder with frames.csv, or a video"
+    )
+    parser.add_argument(
+        "--camera", metavar="FILE", help="a live camera: the [camera] table of FILE (lab config)"
+    )
+    parser.add_argument("--frames", type=int, metavar="N", help="live: stop after N frames")
+    parser.add_argument("--duration", type=float, metavar="S", help="live: stop after S seconds")
     parser.add_argument("--fleet", metavar="F", help="fleet file (default config/fleet.toml)")
     parser.add_argument(
         "--arena", metavar="F", help="arena + camera file (default config/arena.toml)"
@@ -67,17 +82,88 @@ def build_tracker(fleet_path: str | None, arena_path: str | None) -> Any:
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    from tracker.frames import FrameError, RecordingSource
+def camera_table(path: str) -> tuple[str, Any]:
+    """(source spec, CameraSettings) of FILE's ``[camera]`` table (ConfigError naming file and
+    key). Relative paths are relative to FILE's folder."""
+    from swarmstage.config import Where, check_keys, read_toml, string, table
+    from swarmstage.lab_config import _CAMERA_KEYS, camera_settings
+    from tracker.frames import source_kind
 
+    file = Path(path)
+    where = Where(file)
+    data = read_toml(file)
+    wc = where / "camera"
+    cam = table(data.get("camera"), wc)
+    check_keys(cam, wc, _CAMERA_KEYS, {"source"})
+    spec = string(cam["source"], wc / "source")
+    if source_kind(spec) == "recording" and not Path(spec).is_absolute():
+        spec = str(file.resolve().parent / spec)
+    return spec, camera_settings(cam, wc, file.resolve().parent, spec)
+
+
+def live_frames(source: Any, frames: int | None, duration: float | None) -> Iterator[Any]:
+    """A live source's frames until ``frames`` of them or ``duration`` s (None: no limit)."""
+    t_end = None if duration is None else time.monotonic() + duration
+    n = 0
+    while (frames is None or n < frames) and (t_end is None or time.monotonic() < t_end):
+        frame = source.read(0.2)
+        if frame is None:
+            if getattr(source, "ended", False):
+                return
+            continue
+        n += 1
+        yield frame
+
+
+def warm_up(fleet_path: str | None, arena_path: str | None) -> None:
+    """Run a throwaway tracker over a few frames, so the compiled kernels are ready before a
+    live camera's first frame (a first frame that takes seconds would drop a backlog)."""
+    import numpy as np
+
+    from tracker.frames import Frame
+
+    t = build_tracker(fleet_path, arena_path)
+    h, w = t.model.height, t.model.width
+    image = np.full((h, w), 10, np.uint8)
+    image[h // 2 - 2 : h // 2 + 2, w // 2 - 2 : w // 2 + 2] = 255  # one blob
+    for k in range(3):
+        t.process(Frame(k, k / 30.0, image))
+
+
+def run(args: argparse.Namespace) -> int:
+    from tracker.frames import FrameError, RecordingSource, open_source, source_kind
+
+    if (args.source is None) == (args.camera is None):
+        print("swarmstage replay: error: give a recording SOURCE or --camera FILE", file=sys.stderr)
+        return 2
+    if args.camera is None and (args.frames is not None or args.duration is not None):
+        print("swarmstage replay: error: --frames/--duration need --camera", file=sys.stderr)
+        return 2
     tracker = build_tracker(args.fleet, args.arena)
+    if args.camera is not None:
+        warm_up(args.fleet, args.arena)
+    live = False
     try:
-        source = RecordingSource(
-            args.source, width=tracker.model.width, height=tracker.model.height
-        )
+        if args.camera is not None:
+            spec, settings = camera_table(args.camera)
+            live = source_kind(spec) != "recording"
+            # every frame the camera delivers is tracked, up to 2 s behind (replay, not control)
+            source = open_source(
+                spec,
+                width=tracker.model.width,
+                height=tracker.model.height,
+                settings=settings,
+                queue=64,
+                max_slip=math.inf,  # no planner compares the stamps with the host's clock
+            )
+        else:
+            source = RecordingSource(
+                args.source, width=tracker.model.width, height=tracker.model.height
+            )
     except FrameError as e:
         print(f"swarmstage replay: error: {e}", file=sys.stderr)
         return 2
+    frames_in = live_frames(source, args.frames, args.duration) if live else source
     out_file = None
     writer = None
     if args.poses_out:
@@ -90,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
     dry = DryPlanner.from_args(args, tracker) if args.record else None
     try:
         with source:
-            for frame in source:
+            for frame in frames_in:
                 t0 = time.perf_counter()
                 out = tracker.process(frame)
                 tracker_ms = (time.perf_counter() - t0) * 1e3
@@ -114,8 +200,16 @@ def run(args: argparse.Namespace) -> int:
         f"{tracker.swaps_repaired} IDs repaired; locked at the end: {locked}"
         + (f"; {rows} pose rows -> {args.poses_out}" if args.poses_out else "")
     )
+    if live:
+        st = source.stats()
+        print(
+            f"camera: {st['frames']} frames, {st.get('dropped', 0)} dropped (gaps in the camera's "
+            f"counter), {st.get('reconnects', 0)} reconnects, longest gap "
+            f"{st.get('longest_gap_s', 0.0):.3f} s, {st.get('stamps', 'host')} stamps"
+        )
     if source.frames == 0:
-        print(f"swarmstage replay: error: {args.source}: no readable frame", file=sys.stderr)
+        name = args.camera if args.source is None else args.source
+        print(f"swarmstage replay: error: {name}: no readable frame", file=sys.stderr)
         return 1
     return 0
 

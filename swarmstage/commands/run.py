@@ -40,11 +40,13 @@ def run(args: argparse.Namespace) -> int:
     from swarmstage.backends.lab import LabRun
     from swarmstage.lab_config import load_lab
     from swarmstage.progress import Progress
+    from swarmstage.warm import say_if_compiling
 
     logging.basicConfig(
         level=getattr(logging, args.log_level), format="%(asctime)s %(name)s: %(message)s"
     )
     config = load_lab(args.config)
+    say_if_compiling()
     stop = threading.Event()
     previous = {}
     for sig in (signal.SIGINT, signal.SIGTERM):

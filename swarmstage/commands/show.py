@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 
+from swarmstage.commands.common import add_certs_argument
+
 HELP = "operator: stop | next | goto N | load NAME | status of the running show"
 
 
@@ -20,6 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--config", metavar="FILE", help="the lab config of the run (endpoint, arena)")
     p.add_argument("--arena", help="arena name (default: the --config's, else config/arena.toml)")
+    add_certs_argument(p, role=True)
     p.add_argument(
         "--timeout", type=float, default=3.0, help="s to wait for the planner (default 3)"
     )
@@ -56,10 +59,9 @@ def request_from_args(command: str, arg: str | None):
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from swarmstage.bus import AliveWatcher, BusError, keys, open_session
+    from swarmstage.bus import BusError, keys
     from swarmstage.config import load_arena, load_bus
-    from swarmstage.messages import NO_STEP, PayloadError, ShowReply
-    from swarmstage.node import request
+    from swarmstage.messages import NO_STEP
 
     try:
         req = request_from_args(args.command, args.arg)
@@ -72,10 +74,39 @@ def run(args: argparse.Namespace) -> int:
         bus, arena = lab_bus(args.config)
     else:
         bus, arena = load_bus(), load_arena().arena.name
+    from swarmstage.bus import secured
+    from swarmstage.commands.common import with_certs
+
+    bus = with_certs(bus, args.certs)
     arena = args.arena or arena
     endpoint = args.endpoint or bus.listen
     k = keys(arena)
-    with open_session(bus, "connect", endpoint) as session:
+    identity = args.role if secured(bus) else None
+    try:
+        reply = _ask(bus, endpoint, identity, k, req, args, arena)
+    except BusError as e:  # the session could not open (refused, nobody there)
+        print(f"swarmstage show: {e}", file=sys.stderr)
+        return 3
+    if isinstance(reply, int):
+        return reply
+    step = "-" if reply.step == NO_STEP else f"{reply.step}/{reply.steps}"
+    name = f" ({reply.step_name})" if reply.step_name else ""
+    print(
+        f"{'ok' if reply.ok else 'refused'}: {reply.state}, show {reply.show or '-'}, "
+        f"step {step}{name}{': ' + reply.message if reply.message else ''}"
+    )
+    return 0 if reply.ok else 1
+
+
+def _ask(bus, endpoint, identity, k, req, args, arena):
+    """The planner's reply to ``req``, or an exit status (after printing why)."""
+    import sys
+
+    from swarmstage.bus import AliveWatcher, BusError, open_session
+    from swarmstage.messages import PayloadError, ShowReply
+    from swarmstage.node import request
+
+    with open_session(bus, "connect", endpoint, identity=identity) as session:
         # routes form asynchronously: wait until the planner's token is visible, then ask
         with AliveWatcher(session, k) as alive:
             if not alive.wait_for("planner.ready", timeout=args.timeout):
@@ -94,10 +125,4 @@ def run(args: argparse.Namespace) -> int:
         except (TimeoutError, BusError, PayloadError) as e:
             print(f"swarmstage show: {e}", file=sys.stderr)
             return 3
-    step = "-" if reply.step == NO_STEP else f"{reply.step}/{reply.steps}"
-    name = f" ({reply.step_name})" if reply.step_name else ""
-    print(
-        f"{'ok' if reply.ok else 'refused'}: {reply.state}, show {reply.show or '-'}, "
-        f"step {step}{name}{': ' + reply.message if reply.message else ''}"
-    )
-    return 0 if reply.ok else 1
+    return reply

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from swarmstage.commands.common import add_quiet_argument, add_serve_argument
+from swarmstage.commands.common import add_certs_argument, add_quiet_argument, add_serve_argument
 
 HELP = "run a show on simulated robots (full loop over the bus, or the ideal loop)"
 
@@ -67,6 +67,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="move that fraction of robots at time T",
     )
     p.add_argument(
+        "--place",
+        choices=("anywhere", "beside-robot", "beside-reflection"),
+        default="anywhere",
+        help="where --perturb puts the robots down: anywhere (default), right beside another "
+        "robot, or beside one of the camera's reflections (full loop, realistic camera)",
+    )
+    p.add_argument(
         "--fail",
         type=_fail,
         action="append",
@@ -105,6 +112,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="zenoh endpoint the run listens on (full loop; default: bus.listen of "
         "config/bus.toml, tcp/127.0.0.1:7447)",
     )
+    add_certs_argument(p)
     add_quiet_argument(p)
     add_serve_argument(p, "serve the live rerun stream on 127.0.0.1:PORT (full loop)")
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
@@ -123,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
     from swarmstage.progress import Progress
     from swarmstage.shows import load_show
     from swarmstage.simulation import SimOptions
+    from swarmstage.warm import say_if_compiling
 
     if args.robots < 1:
         raise SystemExit("swarmstage sim: --robots must be >= 1")
@@ -134,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         duration=args.duration,
         perturb=tuple(args.perturb),
+        place=args.place,
         fail=tuple(args.fail),
         intruders=tuple(args.intruder),
         wheel_noise_rel=args.noise,
@@ -141,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
         camera=args.camera,
     )
     progress = Progress("sim", enabled=False if args.quiet else None)
+    say_if_compiling()
     try:
         if args.loop == "full":
             from swarmstage.backends.sim import run_sim
@@ -154,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
                 endpoint=args.endpoint,
                 camera=args.camera,
             )
+            stack = stack.secured(args.certs)  # --certs: mTLS (docs/bus.md "Security")
             result = run_sim(
                 stack,
                 options,
@@ -214,7 +226,7 @@ def print_summary(s: dict, out, *, clock: str = "simulated") -> None:
     )
     print(
         f"{'step':<20}{'time s':>8}{'bound s':>9}{'ratio':>7}{'min sep mm':>12}"
-        f"{'path':>7}{'reassign':>9}",
+        f"{'path':>7}{'reassign':>9}{'out':>5}",
         file=out,
     )
     for t in s["transitions"]:
@@ -223,9 +235,16 @@ def print_summary(s: dict, out, *, clock: str = "simulated") -> None:
         print(
             f"{t['step']}:{t['name']:<18}{time_s:>8}{t['bound']:>9.1f}{ratio:>7}"
             f"{1000 * t['min_separation']:>12.1f}{t['path_ratio_mean']:>7.3f}"
-            f"{t['reassignments']:>9}",
+            f"{t['reassignments']:>9}{len(t.get('out_of_pattern', ())):>5}",
             file=out,
         )
+    for t in s["transitions"]:
+        if t.get("out_of_pattern"):
+            print(
+                f"OUT OF PATTERN at the end of step {t['step']}:{t['name']}: "
+                f"robots {t['out_of_pattern']} (alive, no goal)",
+                file=out,
+            )
     for r in s["recoveries"]:
         after = "never" if r["recovered_after"] is None else f"{r['recovered_after']:.1f} s"
         print(

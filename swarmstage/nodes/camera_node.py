@@ -1,9 +1,14 @@
 """The camera node: frames from a live camera or a recording onto ``camera/frame``.
 
-Every FrameMsg carries a monotonic stamp (s, ``time.monotonic()``), the lab PC's clock:
+The same SSFR frames whatever the source (``tracker.frames.open_source``). Every FrameMsg carries
+a monotonic stamp (s, ``time.monotonic()``), the lab PC's clock:
 
-- live camera (``tracker.frames.LiveCameraSource``): the grabber's stamp, taken right after the
-  grab; the frame number is the grab counter (gaps = frames the node was too slow for);
+- OpenCV camera (``tracker.frames.LiveCameraSource``): the grabber's stamp, taken right after
+  the grab; the frame number is the grab counter (gaps = frames the node was too slow for);
+- Basler camera (``tracker.pylon_source.PylonSource``): the camera's frame counter from the run's
+  first frame (gaps = dropped frames, counted), the camera clock mapped onto the host's or the
+  host's arrival stamp; a lost camera is reopened by the source while the node publishes
+  nothing (the planner's stale-pose rule stops the robots), and the run goes on;
 - recording (``tracker.frames.RecordingSource``): played at its own pace. Frame k is due at
   ``t0 + (stamp_k - stamp_0)`` (t0: monotonic time the first frame went out) and carries that
   due time as its stamp, so the intervals the tracker sees are exactly the recorded ones. A
@@ -23,12 +28,13 @@ import logging
 import threading
 import time
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 
 from swarmstage.messages import FrameMsg
 from swarmstage.node import Node, RateLimitedLog
-from tracker.frames import Frame, FrameError, LiveCameraSource, RecordingSource, validate_frame
+from tracker.frames import Frame, FrameError, RecordingSource, validate_frame
 
 log = logging.getLogger(__name__)
 
@@ -37,7 +43,8 @@ class CameraNode:
     """Args:
     node: the bus node (publishes ``node.keys.frame``, drop-when-congested: a late frame is
         worth nothing).
-    source: a LiveCameraSource or RecordingSource (the node closes it).
+    source: a FrameSource: a RecordingSource, or a live one with ``read(timeout)`` and
+        ``ended`` (LiveCameraSource, PylonSource); the node closes it.
     width, height: px, the size every frame must have (the camera config's).
     loop: recordings only: start over at the end.
     max_lag: recordings only: s a frame may be overdue before it is dropped.
@@ -46,7 +53,7 @@ class CameraNode:
     def __init__(
         self,
         node: Node,
-        source: LiveCameraSource | RecordingSource,
+        source: Any,
         *,
         width: int,
         height: int,
@@ -73,8 +80,14 @@ class CameraNode:
         """Frames with monotonic stamps, paced like the camera (module docstring)."""
         if isinstance(self.source, RecordingSource):
             yield from self._recording(stop)
-        else:
-            yield from self.source
+            return
+        src = self.source
+        while not stop.is_set():
+            frame = src.read(0.1)
+            if frame is not None:
+                yield frame
+            elif src.ended:
+                return
 
     def _recording(self, stop: threading.Event) -> Iterator[Frame]:
         src = self.source
@@ -141,6 +154,13 @@ class CameraNode:
                     self.published, self.bad, self.late, self.source.skipped,
                 )  # fmt: skip
             self.ended.set()
+
+    def stats(self) -> dict[str, Any]:
+        """The camera's figures for the run's summary: the source's counters (frames, dropped,
+        reconnects, longest gap, stamps, ...) and the node's (published, bad, late)."""
+        out: dict[str, Any] = dict(self.source.stats()) if hasattr(self.source, "stats") else {}
+        out.update(published=self.published, bad=self.bad, late=self.late)
+        return out
 
     def close(self) -> None:
         self.source.close()

@@ -72,7 +72,7 @@ class MeasureNode:
         self.ids = np.asarray(ids, np.int64)
         n = self.ids.shape[0]
         radius = np.full(n, robot.radius)
-        self.meter = Meter(robot, radius)
+        self.meter = Meter(robot, radius, self.ids)
         self.trace = TraceRecorder(self.ids, radius)
         self.truth = truth
         self.lag = lag
@@ -230,7 +230,10 @@ class MeasureNode:
             if step != self.meter.step:
                 self._mark_timeouts()
             self.step = step
-        self.meter.tick(t, pose[:, :2], goal, step, self.names.get(step, ""), v, w)
+        # who belongs in the pattern: in simulation the robots alive in the truth (a robot
+        # the simulator failed is out of it); on the lab PC every fleet robot (a lost one too)
+        belong = alive if self.truth else np.ones(n, bool)
+        self.meter.tick(t, pose[:, :2], goal, step, self.names.get(step, ""), v, w, alive=belong)
         self.trace.add(t, pose, goal, v, w, self.step, alive, anim=self.anim_time(t))
         self.measured += 1
 

@@ -14,9 +14,15 @@ last pose; it moves again on the first tick its track is fresh and locked. A rob
 (locked and valid) for more than ``lost_goal_after`` (1 s of stamp time, planner.failures.
 LostRobots) is inactive: no goal (the goals are regenerated for the others), still a static
 obstacle at its last pose; detected again, it is active and the goals are regenerated with it.
-Robot-shaped detections without an ID (``obstacles``, swarmstage.nodes.tracker_node) are disks
-every robot avoids alone (Planner.step(moving=...)); the newest message is used while it is at
-most ``obstacle_max_age`` (0.5 s) older than the tick.
+Robot-shaped detections without an ID (``obstacles/anonymous``, swarmstage.nodes.tracker_node)
+are disks every robot avoids alone (Planner.step(moving=...)): the newest message's, whatever
+its age (a robot without an ID is commanded nothing: it stays where it was seen), and every
+disk of an earlier message that is gone from the newer ones without being explained: it is
+remembered where it was last seen until a robot is detected (locked, valid, age 0) within
+``EXPLAINED_WITHIN`` of it (no other robot fits there: that robot was it, or it is gone) or a
+new anonymous disk within a robot radius replaces it. The external obstacles (``obstacles``:
+motion capture, intruders) move: their newest message is used while it is at most
+``obstacle_max_age`` (0.5 s) older than the tick.
 
 After every change of the show (start, converged, timeout, next, goto, load, stop, finished)
 it publishes its state (the ShowReply a "status" request would get, ``message`` = the reason)
@@ -55,6 +61,10 @@ from swarmstage.messages import (
 from swarmstage.node import Node
 
 log = logging.getLogger(__name__)
+
+EXPLAINED_WITHIN = 2.0 / 3.0  # of the robot's diameter (0.06 m for the e-puck, as the
+# tracker's unidentified memory): a robot detected this close to a remembered anonymous disk
+# stands where that disk was, so the disk was that robot, or it is gone
 
 
 class PlannerNode:
@@ -148,6 +158,10 @@ class PlannerNode:
         self.obstacles: ObstaclesMsg | None = None  # the tracker's newest (obstacles/anonymous)
         self.external: ObstaclesMsg | None = None  # the newest on the obstacles key (motion
         # capture, the simulator's intruders): each source's own newest message is used
+        # (k, 2) m: anonymous disks no longer in the tracker's newest message, not explained
+        self.remembered = np.zeros((0, 2))
+        self.remembered_max = 0  # the most disks remembered at once
+        self.remembered_ticks = 0  # ticks that avoided at least one remembered disk
         self.obstacle_ticks = 0  # ticks that avoided at least one obstacle disk
         self.obstacles_dropped = 0  # ticks whose newest obstacles were too old to use
         self.obstacles_behind = 0  # poses that came before the obstacles of their frame
@@ -157,6 +171,11 @@ class PlannerNode:
         self.tick_ms = 0.0
         self.ticks = 0
         self.unknown_ids = 0  # pose rows for ids outside the fleet
+        # --- issue 19 (swarmstage.security.guards): poses far from physics are refused
+        from swarmstage.security.guards import PoseGuard
+
+        self.pose_guard = PoseGuard(robot.max_speed, f"{node.name}: poses")
+        # ---
         k = node.keys
         # obstacles before poses: the tracker publishes a frame's obstacles first
         node.subscribe(k.anonymous, ObstaclesMsg, self.on_obstacles, latest_only=not lockstep)
@@ -191,6 +210,9 @@ class PlannerNode:
 
     # ----------------------------------------------------------------------------- inputs
     def on_poses(self, msg: PosesMsg) -> None:
+        msg = self.pose_guard.check(msg)  # issue 19: None = far from physics, refused
+        if msg is None:
+            return
         rows = rows_of(self.ids, msg.ids)
         known = rows >= 0
         self.unknown_ids += int(np.count_nonzero(~known))
@@ -203,6 +225,7 @@ class PlannerNode:
         seen = msg.valid[locked]  # on a live track: detected msg.age s before the stamp
         now = seen & (msg.age[locked] == 0.0)  # detected in this very frame
         self.detected_at[r[now]] = msg.poses[locked][now, :2]
+        self._explain(msg.poses[locked][now, :2])
         self.loss.detected(r[seen], msg.stamp - msg.age[locked][seen])
         # freshness: rows in doubt (not locked) keep their last verified pose, stopped
         self.age[:] = np.inf
@@ -220,7 +243,23 @@ class PlannerNode:
 
     def on_obstacles(self, msg: ObstaclesMsg) -> None:
         if self.obstacles is None or msg.stamp >= self.obstacles.stamp:
+            old = self.obstacles
+            if old is not None and len(old):
+                self.remembered = np.vstack([self.remembered, old.positions])
+                # this frame's poses may have come first (zenoh orders keys on their own):
+                # a robot detected in them explains its disk of the frame before
+                self._explain(self.poses[self.locked & self.valid & (self.age == 0.0), :2])
+            # a new detection within a robot radius replaces a remembered disk
+            self.remembered = _away(self.remembered, msg.positions, self.robot.radius)
+            self.remembered_max = max(self.remembered_max, self.remembered.shape[0])
             self.obstacles = msg
+
+    def _explain(self, detected: np.ndarray) -> None:
+        """Forget the remembered anonymous disks within EXPLAINED_WITHIN of a robot detected
+        now at ``detected`` (k, 2) m."""
+        if self.remembered.shape[0] and detected.shape[0]:
+            within = EXPLAINED_WITHIN * 2.0 * self.robot.radius
+            self.remembered = _away(self.remembered, detected, within)
 
     def on_external(self, msg: ObstaclesMsg) -> None:
         if self.external is None or msg.stamp >= self.external.stamp:
@@ -277,25 +316,45 @@ class PlannerNode:
         return points, np.zeros_like(points), np.full(points.shape[0], self.robot.radius)
 
     def moving_obstacles(self, stamp: float, fresh: np.ndarray):
-        """The newest obstacle disks for the tick at ``stamp`` (s), or None: a message more
-        than ``obstacle_max_age`` older than the tick is dropped; a disk on a fresh robot's
-        own position (its centre within a robot radius) is that robot and is left out. The
-        tracker's disks (obstacles/anonymous) and the obstacles key's (motion capture,
-        intruders) are used together, each source's newest message on its own."""
+        """The obstacle disks for the tick at ``stamp`` (s), or None: the tracker's anonymous
+        disks (its newest message, whatever its age, and the remembered ones: module
+        docstring), less any on a fresh robot's own position (its centre within a robot
+        radius: that robot itself); the newest message on the obstacles key (motion capture,
+        intruders), dropped when more than ``obstacle_max_age`` older than the tick; and the
+        stale robots' coast paths. Each source's newest message is used on its own."""
         parts = []
-        for msg, own_robots in ((self.obstacles, True), (self.external, False)):
-            if msg is None or len(msg) == 0:
-                continue
+        tracker = self.obstacles
+        r = self.robot.radius
+        if self.remembered.shape[0]:
+            k = self.remembered.shape[0]
+            disks = (self.remembered, np.zeros((k, 2)), np.full(k, r))
+            if tracker is not None and len(tracker):
+                disks = tuple(
+                    np.concatenate([a, b])
+                    for a, b in zip(
+                        disks, (tracker.positions, tracker.velocities, tracker.radii), strict=True
+                    )
+                )
+        elif tracker is not None and len(tracker):
+            disks = (tracker.positions, tracker.velocities, tracker.radii)
+        else:
+            disks = None
+        if disks is not None:
+            keep = np.ones(disks[0].shape[0], bool)
+            if fresh.any():
+                own = self.poses[fresh, :2]
+                d = np.linalg.norm(disks[0][:, None, :] - own[None, :, :], axis=2)
+                keep = d.min(axis=1) >= r
+            if keep.any():
+                parts.append(tuple(a[keep] for a in disks))
+                if self.remembered.shape[0] and keep[: self.remembered.shape[0]].any():
+                    self.remembered_ticks += 1
+        msg = self.external
+        if msg is not None and len(msg):
             if stamp - msg.stamp > self.obstacle_max_age:
                 self.obstacles_dropped += 1
-                continue
-            keep = np.ones(len(msg), bool)
-            if own_robots and fresh.any():
-                own = self.poses[fresh, :2]
-                d = np.linalg.norm(msg.positions[:, None, :] - own[None, :, :], axis=2)
-                keep = d.min(axis=1) >= self.robot.radius
-            if keep.any():
-                parts.append((msg.positions[keep], msg.velocities[keep], msg.radii[keep]))
+            else:
+                parts.append((msg.positions, msg.velocities, msg.radii))
         if parts:
             self.obstacle_ticks += 1  # ticks with disks from the bus
         coast = self.coast_paths(fresh)
@@ -501,6 +560,15 @@ class PlannerNode:
             step_name=r.step_name,
             message=message,
         )
+
+
+def _away(points: np.ndarray, others: np.ndarray, within: float) -> np.ndarray:
+    """The rows of ``points`` (k, 2) m farther than ``within`` m from every row of ``others``
+    (j, 2)."""
+    if points.shape[0] == 0 or others.shape[0] == 0:
+        return points
+    d = np.linalg.norm(points[:, None, :] - others[None, :, :], axis=2)
+    return points[d.min(axis=1) > within]
 
 
 def pattern_outline(pattern) -> PatternOutline:

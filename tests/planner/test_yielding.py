@@ -83,7 +83,10 @@ def test_a_robot_passes_between_two_resting_at_goals_0_21_m_apart(epuck):
     """Made way for, the blocked robot arrives within 8 s in all 16 runs (8 seeds x 2
     headings: facing away from its goal and towards it), no two robots closer than 2 r, the
     robots at rest turn fast in at most 1 % of their at-goal ticks (0.66 %; 1.01 % with the
-    plain hold). With the plain hold the same runs took 6.5-29 s and one never arrived in 40 s."""
+    plain hold). With the plain hold the same runs took 6.5-29 s and one never arrived in 40 s
+    while a driving robot's slowed turns spent its whole eps_i; with them spending at most
+    SMOOTH_TRACKING_ERROR (issue 17) the plain hold's two runs take 8.7 and 15.4 s, still
+    longer than every run made way for."""
     times, gaps, spins = [], [], []
     for seed in range(8):
         for heading in (1.4, -1.5):
@@ -96,7 +99,7 @@ def test_a_robot_passes_between_two_resting_at_goals_0_21_m_apart(epuck):
     spin = np.sum(spins, axis=0)
     assert spin[0] <= 0.01 * spin[1], spins
     plain = [_pass_the_gap(epuck, seed, 1.4, make_way=False)[0] for seed in (0, 3)]
-    assert all(t is None or t > 20.0 for t in plain), plain  # what the rule fixes
+    assert all(t is None or t > max(times) for t in plain), plain  # what the rule gains
 
 
 def _way(n_ticks: int, positions, preferred, distance, holding, goal_index=None):

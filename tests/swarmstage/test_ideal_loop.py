@@ -99,3 +99,36 @@ def test_failure_is_avoided_and_pattern_reformed(epuck):
     assert np.all(np.isnan(result.trace["goal"][after, 2]))
     for t in result.transitions:
         assert not t.stuck
+
+
+def test_a_robot_lost_for_good_is_reported_out_of_the_pattern(epuck):
+    # the paper show on 10 robots; the planner stops seeing robot 4 at 3 s (the tracker lost
+    # it for good): it stops, loses its goal 1 s later, the nine others draw the steps; the
+    # summary lists id 4 out of the pattern at the end of every step and the run is not
+    # completed, though the show ran to its end with no step timed out
+    show = load_show("paper", robots=10)
+    lost = run_ideal(epuck, show, 10, SimOptions(seed=10, lose=((3.0, (4,)),)))
+    assert lost.contacts == 0 and not any(t.stuck for t in lost.transitions)
+    assert len(lost.transitions) == len(show.show.steps)
+    assert [t.out_of_pattern for t in lost.transitions] == [[4]] * len(show.show.steps)
+    assert all(t.time is None for t in lost.transitions)  # never all in the pattern
+    assert not lost.completed
+    s = lost.summary()
+    assert s["out_of_pattern_steps"] == len(show.show.steps) and not s["completed"]
+    # the lost robot stands still from the tick after it was lost (commanded v = w = 0)
+    t, pose = lost.trace["t"], lost.trace["pose"]
+    after = t >= 3.0 + 0.1 + 1e-9
+    drift = np.linalg.norm(pose[after, 3, :2] - pose[after][0, 3, :2], axis=1)
+    assert drift.max() < 0.005  # the wheels' noise at v = 0 (0.5 mm/s 1-sigma) only
+    # a clean run of the same show reports 0 out of the pattern, completed
+    clean = run_ideal(epuck, show, 10, SimOptions(seed=10))
+    assert clean.completed and [t.out_of_pattern for t in clean.transitions] == [[]] * len(
+        show.show.steps
+    )
+    assert clean.summary()["out_of_pattern_steps"] == 0
+
+
+def test_lose_names_fleet_ids(epuck):
+    show = load_show("paper", robots=4)
+    with pytest.raises(ValueError, match="no robot with id 9"):
+        run_ideal(epuck, show, 4, SimOptions(seed=1, lose=((1.0, (9,)),)))

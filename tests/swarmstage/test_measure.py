@@ -110,3 +110,42 @@ def test_reassignments_and_result(epuck):
     assert s["transitions"][0]["ratio"] is None  # never converged
     assert math.isclose(s["min_separation"], 0.5 - 2 * R)
     assert s["speedup"] == pytest.approx(2.0)
+
+
+def test_a_live_robot_without_a_goal_keeps_the_step_open_and_is_out_of_the_pattern(epuck):
+    # robot 1 (id 8) reaches its goal; robot 2 (id 9) is alive but has no goal (lost by the
+    # tracker, its goal dropped): the step never converges and ends with id 9 out of it; a
+    # failed robot (not alive) without a goal does not count
+    m = Meter(epuck, np.full(3, R), np.array([7, 8, 9]))
+    goal = np.array([[0.1, 0.0], [0.5, 0.0], [np.nan, np.nan]])
+    pos = np.array([[0.1, 0.0], [0.5, 0.0], [-0.5, 0.0]])
+    for k in range(5):
+        m.tick(0.1 * k, pos, goal, 0, "a", np.zeros(3), np.zeros(3))
+    # next step: the robot without a goal has failed (not alive): converged at once
+    alive = np.array([True, True, False])
+    m.tick(0.5, pos, goal, 1, "b", np.zeros(3), np.zeros(3), alive=alive)
+    m.close()
+    a, b = m.transitions
+    assert a.time is None and a.out_of_pattern == [9] and not a.stuck
+    assert b.time == pytest.approx(0.0) and b.out_of_pattern == []
+    assert m.converged_at == [pytest.approx(0.5)]
+    trace = TraceRecorder(np.array([7, 8, 9]), np.full(3, R))
+    result = build_result(m, trace, sim_time=0.6, wall_time=0.1, finished=True, extra={})
+    s = result.summary()
+    assert not result.completed and not s["completed"]  # finished, nothing stuck, one stranded
+    assert s["out_of_pattern_steps"] == 1
+    assert [t["out_of_pattern"] for t in s["transitions"]] == [[9], []]
+
+
+def test_a_robot_back_on_a_goal_at_the_step_end_is_in_the_pattern(epuck):
+    # id 2 has no goal for a while (its goal dropped), then gets one back and converges:
+    # the step converges then, and nothing is out of the pattern at its end
+    m = Meter(epuck, np.full(2, R), np.array([1, 2]))
+    pos = np.array([[0.0, 0.0], [0.5, 0.0]])
+    none = np.array([[0.0, 0.0], [np.nan, np.nan]])
+    for k in range(3):
+        m.tick(0.1 * k, pos, none, 0, "a", np.zeros(2), np.zeros(2))
+    m.tick(0.3, pos, pos, 0, "a", np.zeros(2), np.zeros(2))
+    m.close()
+    (a,) = m.transitions
+    assert a.time == pytest.approx(0.3) and a.out_of_pattern == []

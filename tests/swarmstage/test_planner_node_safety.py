@@ -89,16 +89,21 @@ def test_an_anonymous_disk_on_the_way_is_avoided(node, epuck):
     assert path[-1, 0, 0] > -0.2
 
 
-def test_an_obstacles_message_older_than_half_a_second_is_dropped(node, epuck):
+def test_an_external_message_older_than_half_a_second_is_dropped_the_trackers_kept(node, epuck):
+    """An intruder moves: its message ages out after 0.5 s. A robot without an ID is
+    commanded nothing and stays where it was seen: the tracker's disk is kept, however old."""
     p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False)
-    p.on_obstacles(_disk([-0.3, 0.0], 1.0))
+    p.on_external(_disk([0.2, 0.3], 1.0))
     p.on_poses(_poses(START, 1.0))
     fresh = p.fresh(1.0)
     assert p.moving_obstacles(1.4, fresh) is not None
     assert p.moving_obstacles(1.6, fresh) is None and p.obstacles_dropped == 1
+    p.on_obstacles(_disk([-0.3, 0.0], 1.0))
+    positions, _, _ = p.moving_obstacles(30.0, fresh)
+    np.testing.assert_allclose(positions, [[-0.3, 0.0]])
     # a disk on a robot detected in that frame is that robot itself: left out
     p.on_obstacles(_disk([START[1, :2] + 0.01, [-0.3, 0.0]], 1.1))
-    positions, _, radii = p.moving_obstacles(1.1, p.fresh(1.1))
+    positions, _, radii = p.moving_obstacles(2.0, p.fresh(1.1))
     np.testing.assert_allclose(positions, [[-0.3, 0.0]])
     assert radii.tolist() == [0.045]
 
@@ -157,7 +162,7 @@ def test_a_stale_robot_is_avoided_as_an_obstacle_that_does_not_react(epuck):
 def test_the_trackers_disks_and_an_intruder_are_avoided_together(node, epuck):
     """Two sources on the obstacles keys: the tracker's robots without an ID (obstacles/
     anonymous) and a motion-capture system's intruder (obstacles); a newer message of one
-    never hides the other's, and each ages out on its own."""
+    never hides the other's; the intruder's ages out, the tracker's does not."""
     p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False)
     p.on_poses(_poses(START, 1.0))
     p.on_obstacles(_disk([-0.3, 0.0], 1.0))  # tracker
@@ -165,9 +170,9 @@ def test_the_trackers_disks_and_an_intruder_are_avoided_together(node, epuck):
     positions, _, radii = p.moving_obstacles(1.1, p.fresh(1.0))
     np.testing.assert_allclose(positions, [[-0.3, 0.0], [0.2, 0.3]])
     np.testing.assert_allclose(radii, [0.045, 0.2])
-    # 1.52 s: the tracker's message is 0.52 s old (dropped), the intruder's 0.47 s (kept)
-    positions, _, radii = p.moving_obstacles(1.52, p.fresh(1.0))
-    np.testing.assert_allclose(positions, [[0.2, 0.3]])
+    # 1.56 s: the tracker's message is 0.56 s old (kept), the intruder's 0.51 s (dropped)
+    positions, _, radii = p.moving_obstacles(1.56, p.fresh(1.0))
+    np.testing.assert_allclose(positions, [[-0.3, 0.0]])
     assert p.obstacles_dropped == 1
     assert node.keys.anonymous.startswith(node.keys.obstacles + "/")
 
@@ -272,3 +277,100 @@ def test_a_stale_robots_coast_path_is_avoided_not_only_its_coasted_pose(node, ep
     # detected again: fresh, no path
     p.on_poses(_poses(START, 1.4, frame=3))
     assert p.coast_paths(p.fresh(1.4)) is None
+
+
+def _closed_loop(p, truth, ticks, *, seen, obstacles=None, dt=0.1, t0=0.1):
+    """Closed loop on unicycle kinematics through the planner node, the tracker's rows as it
+    sends them: a robot not seen (``seen(t)`` (n,) bool) is neither valid nor locked at the
+    pose it was last seen at, its age growing; ``obstacles(t)``: the tracker's anonymous disks
+    of the frame ((k, 2) m). Returns the (ticks, n, 3) true poses and the commands."""
+    n = truth.shape[0]
+    last = np.full(n, t0)
+    shown = truth.copy()
+    path, commands = [], []
+    for k in range(ticks):
+        t = round(t0 + k * dt, 10)
+        now = np.asarray(seen(t), bool)
+        last[now] = t
+        shown[now] = truth[now]
+        if obstacles is not None:
+            p.on_obstacles(_disk(obstacles(t), t))
+        p.on_poses(PosesMsg(k + 1, t, IDS, shown.copy(), t - last, now, now.copy()))
+        cmds = p.step(k, t)
+        truth[:, 0] += cmds.v * np.cos(truth[:, 2]) * dt
+        truth[:, 1] += cmds.v * np.sin(truth[:, 2]) * dt
+        truth[:, 2] += cmds.w * dt
+        path.append(truth.copy())
+        commands.append(cmds)
+    return np.array(path), commands
+
+
+def test_an_anonymous_disk_the_tracker_stops_publishing_stays_an_obstacle(node, epuck):
+    """A robot without an ID seen on robot 1's way for three frames, then never again (the
+    tracker's messages are empty from then on, and at the end none come at all): the planner
+    remembers the disk where it was seen, robot 1 drives around it (without the disk it
+    drives through that place: test_an_anonymous_disk_on_the_way_is_avoided), and a robot
+    detected there explains it away."""
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False, seed=1)
+    spot = np.array([-0.3, 0.0])
+    everyone = np.ones(len(IDS), bool)
+    path, _ = _closed_loop(
+        p,
+        START.copy(),
+        60,
+        seen=lambda t: everyone,
+        obstacles=lambda t: spot if t < 0.35 else np.zeros((0, 2)),
+    )
+    gap = np.linalg.norm(path[:, 0, :2] - spot, axis=1).min()
+    assert gap >= 2 * epuck.radius - 1e-3, gap
+    assert path[-1, 0, 0] > -0.2  # and it went on past it
+    np.testing.assert_allclose(p.remembered, [spot])
+    assert p.remembered_ticks == 60 - 3 and p.obstacles_dropped == 0
+    # 10 s later without any message: still avoided
+    positions, _, _ = p.moving_obstacles(16.0, p.fresh(6.1))
+    np.testing.assert_allclose(positions, [spot])
+    # a robot detected 5 cm from it: that robot stands there, the disk is gone
+    poses = path[-1].copy()
+    poses[3, :2] = spot + [0.05, 0.0]
+    p.on_poses(_poses(poses, 6.2, frame=99))
+    assert p.remembered.shape == (0, 2)
+
+
+def test_a_lost_robot_stays_an_obstacle_across_regenerations_and_steps(node, epuck):
+    """docs/architecture.md section 13: robot 2 is last seen at 0.1 s standing between the
+    two steps' disks and is never seen again (its rows invalid and unlocked, as the tracker
+    sends a lost robot's); robot 4 is lost from 3 s to 5 s (its goal dropped, the goals
+    regenerated twice). For 25 s, over both steps, the three others drive past robot 2 and
+    never come within 2 radii of it; its pose in the planner never changes."""
+    d1 = P.disk((0.35, 0.0), 0.12, (255, 0, 0))
+    d2 = P.disk((-0.65, 0.0), 0.12, (0, 255, 0))
+    show = Show("unit", 4, (Step("right", 1.0, (d1,)), Step("left", 30.0, (d2,))))
+    p = PlannerNode(node, epuck, IDS, show=show, lockstep=False, seed=2)
+    truth = np.array(
+        [[-0.7, 0.05, 0.0], [-0.2, 0.0, np.pi / 2], [-0.7, -0.2, 0.0], [-0.6, 0.2, 0.0]]
+    )
+    lost_place = truth[1].copy()
+
+    def seen(t):
+        s = np.ones(4, bool)
+        s[1] = t <= 0.1 + 1e-9
+        s[3] = not 3.0 <= t < 5.0
+        return s
+
+    path, cmds = _closed_loop(p, truth, 250, seen=seen)
+    # robot 2 drove one tick (4 mm) and never moved again: an obstacle at its last seen
+    # pose all along, without a goal after 1.1 s
+    np.testing.assert_array_equal(path[1:, 1], np.broadcast_to(path[0, 1], (249, 3)))
+    np.testing.assert_array_equal(p.poses[1], lost_place)
+    others = np.delete(path[:, :, :2], 1, axis=1)
+    gaps = np.linalg.norm(others - path[:, 1:2, :2], axis=2)
+    assert gaps.min() >= 2 * epuck.radius - 1e-3, gaps.min()
+    assert all(c.goal_index[1] == -1 for c in cmds[11:])
+    assert p.loss.dropped[0] == (1.2, 1) and (5.0, 3) in p.loss.rejoined
+    # both steps ran, and the others passed by it closely (on the way out and back)
+    assert p.runner.step == 1 and p.runner.state in ("moving", "holding")
+    near = gaps.min(axis=1) < 3 * epuck.radius
+    assert near[:100].any() and near[150:].any()
+    # the last step's goals lie in the left disk, reached by the three (robot 4 back in it)
+    final = path[-1, [0, 2, 3], :2]
+    assert np.all(np.linalg.norm(final - [-0.65, 0.0], axis=1) < 0.12 + 0.02)

@@ -129,6 +129,12 @@ def test_the_tap_follows_the_planners_show_state(robots):
     ):
         tap = StopTap(s1, k.show, gate, k.show_state)
         planner = Node("planner", s2, k)
+        # the planner's session answers the show queryable: the tap learns its zenoh id
+        answer = s2.declare_queryable(
+            k.show, lambda q: q.reply(k.show, ShowReply(True, "moving").encode())
+        )
+        planner.mark_ready()
+        assert _until(lambda: tap._planner == str(s2.zid()))
         assert planner.wait_matched(k.show_state)
         gate.send(_drive())
         _wheels(bank, lambda w: np.all(w == 300))
@@ -145,5 +151,42 @@ def test_the_tap_follows_the_planners_show_state(robots):
         planner.publish(k.show_state, ShowReply(True, "moving", step=2, message="next"))
         time.sleep(0.2)
         assert tap.state_releases == 1 and tap.state_halts == 1  # an open gate stays as it is
+        assert tap.foreign_states == 0
         tap.close()
+        answer.undeclare()
+        planner.close()
+
+
+def test_the_tap_refuses_show_states_not_from_the_planner(robots):
+    """A forged "stopped" (right layout, from a session that is not the planner's: issue 19's
+    well-formed lie) halts nothing and is counted; the planner's own still halts."""
+    bank, gate = robots
+    ep, k = loopback_endpoint(), keys("safetyforge")
+    with (
+        open_session(BusConfig(), "listen", ep) as s1,
+        open_session(BusConfig(), "connect", ep) as s2,
+        open_session(BusConfig(), "connect", ep) as s3,
+    ):
+        tap = StopTap(s1, k.show, gate, k.show_state)
+        planner = Node("planner", s2, k)
+        answer = s2.declare_queryable(
+            k.show, lambda q: q.reply(k.show, ShowReply(True, "moving").encode())
+        )
+        planner.mark_ready()
+        assert _until(lambda: tap._planner == str(s2.zid()))
+        forger = Node("planner", s3, k)  # claims the name, but it is another session
+        assert forger.wait_matched(k.show_state)
+        gate.send(_drive())
+        _wheels(bank, lambda w: np.all(w == 300))
+        for _ in range(20):
+            forger.publish(k.show_state, ShowReply(True, "stopped", message="stop"))
+            s3.put(k.show_state, ShowReply(True, "stopped", message="stop").encode())
+        assert _until(lambda: tap.foreign_states == 40)
+        assert not gate.closed and tap.state_halts == 0 and gate.halts == 0
+        assert planner.wait_matched(k.show_state)
+        planner.publish(k.show_state, ShowReply(True, "stopped", message="stop"))
+        assert _until(lambda: tap.state_halts == 1) and gate.closed
+        tap.close()
+        answer.undeclare()
+        forger.close()
         planner.close()

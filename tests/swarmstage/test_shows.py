@@ -338,6 +338,13 @@ def test_too_few_robots(tmp_path):
         load_show(path, robots=2)
 
 
+def test_too_few_robots_for_a_step_with_lines_is_a_config_error():
+    """The paper show's two lines need 4 robots: a clear error naming the step, not the
+    CapacityError of the band fitting (which ran before the goal check and escaped it)."""
+    with pytest.raises(ConfigError, match=r"paper\.toml: step\[1\]: 3 robots: .*at least 4"):
+        load_show("paper", robots=3)
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from tracker.grid import nearest_within
-from tracker.tracks import TrackConfig, find_pairs
+from tracker.tracks import TrackConfig, _c_and_f, find_pairs
 
 
 def brute_nearest(points: np.ndarray, query: np.ndarray, tol: float) -> np.ndarray:
@@ -46,7 +46,17 @@ def test_pairs_are_every_blob_pair_at_the_led_spacing_and_c_is_the_nearest_blob(
     pairs = find_pairs(xy, cfg)
     d = np.linalg.norm(xy[:, None] - xy[None], axis=2)
     i, j = np.nonzero(np.triu(np.abs(d - cfg.led_spacing) <= cfg.spacing_tolerance, k=1))
-    np.testing.assert_array_equal(pairs.ends, np.stack([i, j], 1))  # all of them, sorted
+    every = np.stack([i, j], 1)
+    # all of them, sorted, but those that are a robot's C and F (a blob where its R would be:
+    # tracker.tracks._c_and_f, issue 17; here clutter now and then)
+    # (only pairs without a C beside them: a pair with C is R/F)
+    fc = _c_and_f(xy, every, cfg)
+    kept = {tuple(e) for e in pairs.ends.tolist()}
+    dropped = [tuple(e) for e in every.tolist() if tuple(e) not in kept]
+    assert set(dropped) <= {tuple(e) for e in every[fc].tolist()}
+    assert len(dropped) <= 12 and kept <= {tuple(e) for e in every.tolist()}
+    robot = {(k, k + len(r)) for k in range(0, len(r), 2)}  # the robots with C lit
+    assert robot <= kept  # never a robot's R/F pair with its C beside it
     assert len(pairs) >= len(centres)
     a, b = xy[pairs.ends[:, 0]], xy[pairs.ends[:, 1]]
     np.testing.assert_allclose(pairs.mid, 0.5 * (a + b))

@@ -4,8 +4,9 @@ LED bloom and saturation, +-30 % brightness spread and fall-off with viewing ang
 8 ms, light from a window, vignetting, static hot spots, shot and read noise, MJPEG at quality 80,
 +-3 ms stamp jitter, bursts of 3 dropped frames and a calibration 1 px RMS off. Robots drive loops
 at up to 0.13 m/s and ~2.5 rad/s, every fifth turns on the spot (+-2.5 rad/s), every fourth is
-occluded for 4-8 frames. After 3 s: >= 98 % of the robot-frames with the right ID (a locked row,
-detected in that frame, within 1 cm of the robot), no published row with a wrong ID ever,
+occluded for 4-8 frames. After 3 s: >= 99 % of the robot-frames with the right ID (a locked row,
+detected in that frame, within 1 cm of the robot), no published row with a wrong ID ever, none
+20 mm or 20 degrees off its robot,
 position RMS <= 3 mm, heading RMS <= 3 degrees; at 12 robots (14-bit codes) and at 60 (16-bit,
 in the arena a 60-robot show scales to); 200 robots all locked within 4 s.
 """
@@ -79,6 +80,7 @@ def run_scenario(
 def figures(rows, n: int, after: float = 3.0) -> dict[str, float]:
     right = total = wrong = 0
     pos_err, head_err = [], []
+    worst_mm = worst_deg = 0.0  # the worst published row detected in its frame, after `after`
     lock = None
     for k, _stamp, truth, in_view, out in rows:
         ids, pp = out.published()
@@ -91,6 +93,11 @@ def figures(rows, n: int, after: float = 3.0) -> dict[str, float]:
                 wrong += 1
         if k / FPS < after:
             continue
+        det = out.locked & (out.age == 0)
+        for rid, pose in zip(out.ids[det], out.poses[det], strict=True):
+            worst_mm = max(worst_mm, 1e3 * float(np.linalg.norm(pose[:2] - truth[rid - 1, :2])))
+            dh = np.angle(np.exp(1j * (pose[2] - truth[rid - 1, 2])))
+            worst_deg = max(worst_deg, abs(float(np.degrees(dh))))
         row_of = {int(i): j for j, i in enumerate(out.ids) if out.locked[j] and out.age[j] == 0}
         for i in np.flatnonzero(in_view):
             total += 1
@@ -110,6 +117,8 @@ def figures(rows, n: int, after: float = 3.0) -> dict[str, float]:
         if pos_err
         else 0.0,
         "lock_s": lock,
+        "worst_mm": worst_mm,
+        "worst_deg": worst_deg,
     }
 
 
@@ -147,11 +156,14 @@ def test_twelve_robots_14_bit_codes(twelve):
         f"{f['pos_rms_mm']:.2f} mm, heading RMS {f['head_rms_deg']:.2f} deg, all locked at "
         f"{f['lock_s']:.2f} s, {trk.stray_blobs / trk.frames:.1f} stray blobs per frame"
     )
-    assert f["right"] >= 0.98
+    assert f["right"] >= 0.99
     assert f["wrong"] == 0
     assert f["pos_rms_mm"] <= 3.0
     assert f["head_rms_deg"] <= 3.0
     assert f["lock_s"] < 3.0
+    # issue 17: no published row 20 mm or 20 degrees off (two rows 25-30 mm off beside a
+    # reflection, a robot reported backwards for 4 frames had been seen)
+    assert f["worst_mm"] <= 20.0 and f["worst_deg"] <= 20.0, f
 
 
 def test_hot_spots_are_learned_and_never_robots(twelve):
@@ -203,10 +215,21 @@ def test_sixty_robots_16_bit_codes():
         f"{f['pos_rms_mm']:.2f} mm, heading RMS {f['head_rms_deg']:.2f} deg, all locked at "
         f"{f['lock_s']:.2f} s"
     )
-    assert f["right"] >= 0.98
+    assert f["right"] >= 0.99
     assert f["wrong"] == 0
     assert f["pos_rms_mm"] <= 3.0
     assert f["head_rms_deg"] <= 3.0
+    assert f["worst_mm"] <= 20.0 and f["worst_deg"] <= 20.0, f
+
+
+def test_thirty_robots():
+    """30 robots (16-bit codes) in the arena a 30-robot show scales to: the same bars."""
+    scale = math.sqrt(30 / 10)
+    rows, cam, trk, poses, t = run_scenario(30, 6.0, length=None, seed=2, scale=scale)
+    f = figures(rows, 30)
+    print(f"\n30 robots: {f}")
+    assert f["right"] >= 0.99 and f["wrong"] == 0
+    assert f["worst_mm"] <= 20.0 and f["worst_deg"] <= 20.0, f
 
 
 @pytest.mark.slow

@@ -103,7 +103,9 @@ def test_neighbours_and_a_reflection_beside_a_robot_do_not_swap():
     tm = TrackManager()
     dt = 1 / 30
     a = np.array([0.0, 0.0, 0.0])
-    b = np.array([0.095, 0.0, np.pi])  # 9.5 cm apart, driving past each other
+    # 9 cm apart side by side (a robot is 7.5 cm across), driving past each other (they used
+    # to drive through each other, 15 mm apart: LEDs of robots that overlap are no robots)
+    b = np.array([0.095, 0.09, np.pi])
     slots = None
     for k in range(40):
         pa = a + [0.1 * k * dt, 0.0, 0.0]
@@ -131,3 +133,76 @@ def test_bad_config():
         TrackConfig(spacing_tolerance=0.05)
     with pytest.raises(ValueError):
         TrackConfig(smoothing=0.0)
+
+
+def test_a_track_without_its_pair_is_detected_by_one_end_and_c():
+    """Issue 17: a robot standing with one LED merged into a reflection shows no R/F pair; its
+    track is detected by the other end (and C), keeps its pose and reads C, instead of
+    coasting and being lost after max_coast."""
+    from simrobots.camera import led_positions
+
+    cfg = TrackConfig()
+    tm = TrackManager(cfg, capacity=1)
+    poses = np.array([[0.1, 0.2, 0.7], [-0.3, 0.1, -2.0]])
+    leds = led_positions(poses)  # (2, 3, 2): R, F, C
+    _, born, _, _ = tm.step(0.0, leds.reshape(-1, 2))  # both born: the slots grow
+    assert born.size == 2 and tm.capacity >= 2
+    order = np.argsort(tm.pos[born, 0])[::-1]
+    a, b = born[order]  # a: robot 0, b: robot 1
+    dt = 1 / 30
+    for k in range(1, 40):
+        t = k * dt
+        c_on = k % 3 != 0
+        # robot 0: R and C only (F merged away); robot 1: F only, C when lit
+        xy = [leds[0, 0]] + ([leds[0, 2]] if c_on else []) + [leds[1, 1]]
+        xy += [leds[1, 2]] if c_on else []
+        samples, _, lost, used = tm.step(t, np.array(xy))
+        assert lost.size == 0 and used.all()
+        assert tm.t_seen[a] == t and tm.t_seen[b] == t and tm.partial[[a, b]].all()
+        assert samples[a] == int(c_on) and samples[b] == int(c_on)
+        np.testing.assert_allclose(tm.pos[a], poses[0, :2], atol=1e-9)
+        np.testing.assert_allclose(tm.pos[b], poses[1, :2], atol=1e-9)
+        assert abs(tm.theta[a] - 0.7) < 1e-9 and abs(tm.theta[b] + 2.0) < 1e-9
+    # a blob farther than partial_gate from where the track puts R or F is not its LED
+    t = 40 * dt
+    off = leds[0, 0] + [0.0, cfg.partial_gate + 0.001]
+    samples, _, _, used = tm.step(t, off[None])
+    assert tm.t_seen[a] < t and not used.any()
+
+
+def test_a_robots_c_and_f_are_not_taken_for_its_r_and_f():
+    """Issue 17 (paper show, seed 1207): a robot's F merged with a reflection, its blob pulled
+    2.5 mm towards C, so C and that blob were 36.5 mm apart, an R/F spacing: the track took
+    them for R and F, 9 mm and 19 degrees off the robot, and followed them from then on. The
+    robot's R, 15 mm from C at 67 degrees to the C -> F axis, tells that pair apart."""
+    from simrobots.camera import led_positions
+
+    cfg = TrackConfig()
+    R, F, C = led_positions(np.array([[0.1, 0.2, 0.7]]))[0]
+    pulled = F + 0.0025 * (C - F) / np.linalg.norm(C - F)
+    assert abs(np.linalg.norm(C - pulled) - cfg.led_spacing) < cfg.spacing_tolerance
+    p = find_pairs(np.array([R, pulled, C]), cfg)
+    assert p.ends.tolist() == [[0, 1]] and p.c_side.tolist() == [1]  # R and F, C beside R
+    # C off: R and the pulled F only, the pair is R/F
+    assert find_pairs(np.array([R, pulled]), cfg).ends.tolist() == [[0, 1]]
+    # without R in view, C and F are a pair like any other (nothing tells them apart)
+    assert len(find_pairs(np.array([C, pulled]), cfg)) == 1
+
+
+def test_a_turning_track_without_its_pair_takes_its_heading_from_c():
+    """Detected by F and C alone while it turns (R merged with a streak), the track takes its
+    heading from F -> C instead of holding the predicted one (which drifted by 13 degrees in
+    the paper show with seed 1207, until C fell outside its place and the track turned
+    suspect)."""
+    from simrobots.camera import led_positions
+
+    tm = TrackManager()
+    dt = 1 / 30
+    tm.step(0.0, led_positions(np.array([[0.0, 0.0, 0.0]]))[0])
+    for k in range(1, 31):
+        th = 0.3 * k * dt * 3  # turning at 0.9 rad/s, R never seen
+        R, F, C = led_positions(np.array([[0.0, 0.0, th]]))[0]
+        samples, _, lost, _ = tm.step(k * dt, np.array([F, C]))
+        assert tm.partial[0] and samples[0] == 1 and lost.size == 0
+        assert abs(tm.theta[0] - th) < 1e-9
+        np.testing.assert_allclose(tm.pos[0], [0.0, 0.0], atol=1e-12)

@@ -153,17 +153,23 @@ def test_a_robot_picked_up_beside_a_reflection_is_forgotten():
         out = trk.process(frame)
         an = out.anonymous
         near = len(an) > 0 and np.linalg.norm(an[:, :2] - pose[:2], axis=1).min() < 0.05
+        # identified (R and C start a track whose ID is read: issue 17) or anonymous
+        seen = out.locked & out.valid & (out.age == 0)
+        ident = (
+            bool(seen.any()) and np.linalg.norm(out.poses[seen, :2] - pose[:2], axis=1).min() < 0.02
+        )
         if 1.0 <= t < picked_up:
-            there += int(near)
+            there += int(near or ident)
         elif t >= picked_up:
-            after.append((t, near))
+            after.append((t, near or ident))
     gone = [t for t, near in after if not near]
     last_near = max([t for t, near in after if near], default=picked_up)
     spot = cam.render_model.pixels_to_arena(cam._realistic.hot_spot_centres[:1])[0]
     learned = trk.hot_spots.spots
     is_learned = bool(len(learned)) and np.linalg.norm(learned - spot, axis=1).min() < 0.005
-    print(f"\nanonymous in {there} frames while there; last anonymous {last_near - picked_up:.2f}"
+    print(f"\nidentified or anonymous in {there} frames while there; last seen "
+          f"{last_near - picked_up:.2f}"
           f" s after the pick-up; reflection learned: {is_learned}")  # fmt: skip
-    assert there >= 55  # an obstacle while it stood there (2 s after the first second)
+    assert there >= 55  # seen while it stood there (2 s after the first second)
     assert last_near - picked_up <= 3.2 and gone
     assert len(learned) and np.linalg.norm(learned - spot, axis=1).min() < 0.005
