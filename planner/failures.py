@@ -16,6 +16,15 @@ the others, a static obstacle at its last pose); until then it keeps its goal (t
 node stops it while its pose is not fresh). It is active again from its first detection, and
 that change of the active set regenerates the goals: it joins at that regeneration.
 
+A lost robot is *searched for* (:meth:`LostRobots.search`): from ``search_rest`` (1 s) after
+its goal is dropped it is commanded, like a failed robot, to turn on the spot (``probe_rate``
+for ``probe_time`` every ``probe_every``). The tracker finds robots by their LEDs, and a robot
+that stands still where an LED merges with a reflection, or with its neighbour's, stays unseen
+for as long as it stands (issue 17): turning moves its R and F LEDs 18 mm per radian, off the
+reflection, and the tracker sees it again. Its disc does not move, so the turn can hit no one
+wherever the robot really is; the planner node asks for it only while poses come in (a dead
+camera stops every robot).
+
 Pure and vectorised: one call of :meth:`FailureDetector.update` per control tick, (n,) arrays in
 the planner's robot order.
 """
@@ -30,6 +39,7 @@ MIN_SPEED = 0.02  # m/s: a command that should move a robot
 WINDOW = 1.0  # s of such commands ...
 MIN_TRAVEL = 0.01  # m ... over which a working robot moves at least this far
 LOST_GOAL_AFTER = 1.0  # s: a robot not detected for longer loses its goal
+SEARCH_REST = 1.0  # s after the goal is dropped before a lost robot's first search turn
 
 
 @dataclass(frozen=True)
@@ -161,6 +171,20 @@ class LostRobots:
     def lost_for(self, stamp: float) -> np.ndarray:
         """(n,) s since each robot's last detection at ``stamp`` (inf: never detected)."""
         return np.maximum(stamp - self.last_detected, 0.0)
+
+    def search(self, stamp: float, rule: FailureRule | None = None) -> np.ndarray:
+        """(n,) rad/s: the turn on the spot commanded this tick to each robot lost for more
+        than ``lost_goal_after + search_rest`` s (``rule.probe_rate`` for ``rule.probe_time``
+        s every ``rule.probe_every`` s, counted from the loss; 0 for the others). A robot never
+        detected is searched for on the stamp's own cycle."""
+        rule = rule or FailureRule()
+        lost_for = self.lost_for(stamp)
+        age = np.where(
+            np.isfinite(lost_for), lost_for - self.lost_goal_after - SEARCH_REST, float(stamp)
+        )
+        cycle = np.mod(age, rule.probe_every)
+        turning = (age >= 0.0) & (cycle < rule.probe_time)
+        return np.where(turning, rule.probe_rate, 0.0)
 
     def active(self, stamp: float) -> np.ndarray:
         """(n,) bool: robots that keep (or get) a goal at the tick stamped ``stamp`` (s)."""

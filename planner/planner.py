@@ -163,6 +163,7 @@ class Planner:
         obstacles: ObstacleSet | Sequence[np.ndarray] | None = None,
         goal_motion: GoalMotion | None = None,
         keep_clear: np.ndarray | None = None,
+        search: np.ndarray | None = None,
     ) -> Commands:
         """One control tick.
 
@@ -188,6 +189,9 @@ class Planner:
                 coasted pose); goals made on this tick keep min_goal_spacing from them as from
                 the inactive robots' poses (a goal cleared only of the coasted pose lay 75 mm
                 from a lost robot's coast path and could never be reached).
+            search: (n,) rad/s, a turn on the spot for robots not controlled this tick (the
+                planner node's lost robots: planner.failures.LostRobots.search), so that the
+                tracker sees them again; their disc does not move. Applied while a step runs.
         """
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         n = poses.shape[0]
@@ -306,6 +310,10 @@ class Planner:
             if not self.stopped:  # failed robots turn on the spot now and then (re-admission)
                 probe = self.failures.probe(stamp)
                 w = np.where(probe != 0.0, probe, w)
+        if search is not None and self.patterns and not self.stopped:
+            # lost robots turn on the spot now and then, to be seen again (planner.failures)
+            search = np.asarray(search, np.float64).reshape(n)
+            w = np.where((search != 0.0) & ~active, search, w)
         self.velocities = holonomic.copy()
         return Commands(
             stamp=float(stamp),

@@ -49,6 +49,19 @@ def wait_matched(pub_node: Node, sub_node: Node, key: str, msg, timeout=5.0) -> 
         time.sleep(0.02)
 
 
+def settle_inbox(node: Node, key: str, quiet: float = 0.3, timeout: float = 10.0) -> None:
+    """Drain until no message on `key` has arrived for `quiet` seconds."""
+    deadline = time.monotonic() + timeout
+    last, since = node.counter(key).received, time.monotonic()
+    while time.monotonic() - since < quiet and time.monotonic() < deadline:
+        time.sleep(0.02)
+        node.drain()
+        now = node.counter(key).received
+        if now != last:
+            last, since = now, time.monotonic()
+    node.drain()
+
+
 def test_messages_are_handled_on_the_spinning_thread(sessions):
     a, b = sessions
     got, threads = [], set()
@@ -123,17 +136,21 @@ def test_latest_only_keeps_one_pending_frame(sessions):
     with Node("camera", a, K) as camera, Node("tracker", b, K) as tracker:
         tracker.subscribe(K.frame, FrameMsg, lambda m: got.append(m.frame), latest_only=True)
         wait_matched(camera, tracker, K.frame, FrameMsg(0, 0.0, image))
-        tracker.drain()
+        # wait_matched may have sent more probes than the one it saw arrive (on a loaded machine
+        # several are in flight): count from when they have all landed
+        settle_inbox(tracker, K.frame)
         got.clear()
+        c = tracker.counter(K.frame)
+        received, superseded = c.received, c.superseded
         for f in range(1, 21):
             camera.publish(K.frame, FrameMsg(f, f / 30, image))
         # nobody spins meanwhile: all but the newest are superseded
-        deadline = time.monotonic() + 5
-        while tracker.counter(K.frame).received < 21 and time.monotonic() < deadline:
+        deadline = time.monotonic() + 10
+        while tracker.counter(K.frame).received < received + 20 and time.monotonic() < deadline:
             time.sleep(0.01)
         tracker.drain()
         assert got == [20]
-        assert tracker.counter(K.frame).superseded == 19
+        assert tracker.counter(K.frame).superseded - superseded == 19
 
 
 def test_full_inbox_drops_and_counts(sessions):
@@ -141,14 +158,15 @@ def test_full_inbox_drops_and_counts(sessions):
     with Node("sim", a, K) as sim, Node("planner", b, K, inbox_size=4) as planner:
         planner.subscribe(K.clock, ClockMsg, lambda m: None)
         wait_matched(sim, planner, K.clock, ClockMsg(0, 0.0, 0.1))
-        planner.drain()
+        settle_inbox(planner, K.clock)
+        received, dropped = planner.counter(K.clock).received, planner.counter(K.clock).dropped
         for t in range(1, 11):
             sim.publish(K.clock, ClockMsg(t, t * 0.1, 0.1))
-        deadline = time.monotonic() + 5
-        while planner.counter(K.clock).received < 11 and time.monotonic() < deadline:
+        deadline = time.monotonic() + 10
+        while planner.counter(K.clock).received < received + 10 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert planner.drain() == 4
-        assert planner.counter(K.clock).dropped == 6
+        assert planner.counter(K.clock).dropped - dropped == 6
 
 
 def test_show_queryable_round_trip_and_errors(sessions):

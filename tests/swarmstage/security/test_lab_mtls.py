@@ -19,6 +19,7 @@ from swarmstage.lab_config import load_lab
 from swarmstage.security.certs import init_ca
 from tests.swarmstage.backends.test_lab_backend import (  # the lab tests' robots and camera
     Robots,
+    _why,
     halted,
     moving,
     write_lab,
@@ -62,7 +63,15 @@ def test_a_lab_run_over_mtls_and_the_operators_stop(recording, robots, tmp_path)
             cwd=ROOT, capture_output=True, text=True, timeout=120,
         )  # fmt: skip
         assert refused.returncode == 3, refused.stdout + refused.stderr
-        assert moving(robots.wheels())
+        # the show goes on: the planner's state is still moving, and the wheels turn (at once on
+        # an idle machine; on a loaded one the planner may hold the robots a while for stale
+        # poses, which is not a stop)
+        again = subprocess.run(
+            [*show, "status", "--config", str(lab_file), "--timeout", "20"],
+            cwd=ROOT, capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert again.returncode == 0 and again.stdout.startswith("ok: moving"), again.stdout
+        assert robots.wait(moving, 30.0) is not None, _why(lab)
         stop = subprocess.run(
             [*show, "stop", "--config", str(lab_file), "--timeout", "20"],
             cwd=ROOT, capture_output=True, text=True, timeout=120,
