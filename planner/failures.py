@@ -16,8 +16,8 @@ the others, a static obstacle at its last pose); until then it keeps its goal (t
 node stops it while its pose is not fresh). It is active again from its first detection, and
 that change of the active set regenerates the goals: it joins at that regeneration.
 
-A lost robot is *searched for* (:meth:`LostRobots.search`): from ``search_rest`` (1 s) after
-its goal is dropped it is commanded, like a failed robot, to turn on the spot (``probe_rate``
+A lost robot is *searched for* (:meth:`LostRobots.search`): lost for ``lost_goal_after`` +
+``SEARCH_REST`` (2 s, about 1 s after its goal was dropped) it is commanded, like a failed robot, to turn on the spot (``probe_rate``
 for ``probe_time`` every ``probe_every``). The tracker finds robots by their LEDs, and a robot
 that stands still where an LED merges with a reflection, or with its neighbour's, stays unseen
 for as long as it stands (issue 17): turning moves its R and F LEDs 18 mm per radian, off the

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.failures import LOST_GOAL_AFTER, FailureDetector, LostRobots
+from planner.failures import LOST_GOAL_AFTER, FailureDetector, FailureRule, LostRobots
 from planner.patterns import rectangle
 from planner.planner import Planner
 
@@ -130,3 +130,42 @@ def test_a_robot_not_detected_for_more_than_one_second_loses_its_goal():
     np.testing.assert_allclose(lost.last_detected[:2], [3.9, 3.9])
     with pytest.raises(ValueError, match="lost_goal_after"):
         LostRobots(3, -0.1)
+
+
+def test_a_lost_robot_is_searched_for_by_turning_on_the_spot():
+    """LostRobots.search: robot 1 last detected at 0.5 s loses its goal after 1.5 s and turns
+    at probe_rate from 2.5 s (1 s rest) for probe_time of every probe_every; robot 0 (detected)
+    never turns; robot 2 (never detected) turns on the stamp's own cycle."""
+    rule = FailureRule()
+    lost = LostRobots(3)
+    lost.detected(np.array([0, 1]), np.array([0.0, 0.5]))
+    turns = {}
+    for k in range(80):
+        t = round(0.1 * k, 10)
+        lost.detected(np.array([0]), t)
+        turns[t] = lost.search(t, rule)
+    assert all(w[0] == 0.0 for w in turns.values())
+    on = np.array([t for t, w in turns.items() if w[1] != 0.0])
+    assert {w[1] for w in turns.values()} == {0.0, rule.probe_rate}
+    # 1.0 s lost before the drop, 1.0 s of rest: the first turn at 2.5 s, then every 4 s
+    first = 2.5 + 0.1 * np.arange(10)  # probe_time 1 s: 10 ticks
+    np.testing.assert_allclose(on, np.round(np.r_[first, first + 4.0], 10))
+    assert sum(w[2] != 0.0 for w in turns.values()) == 20  # 1 s in each 4 s of 8 s
+
+
+def test_the_planner_turns_lost_robots_on_the_spot_only_while_a_step_runs(epuck):
+    planner = Planner(epuck, seed=0, v_pref_perturbation=0.0)
+    poses = np.array([[-0.4, -0.2, 0.0], [-0.4, 0.2, 0.0]])
+    search = np.array([0.0, 1.0])
+    active = np.array([True, False])
+    idle = planner.step(poses, 0.0, active=active, search=search)
+    assert idle.w[1] == 0.0 and idle.v[1] == 0.0  # no step loaded: nobody moves
+    planner.set_patterns([rectangle([0.4, 0.0], [0.3, 0.5], (255, 0, 0))])
+    cmds = planner.step(poses, 0.1, active=active, search=search)
+    assert cmds.w[1] == 1.0 and cmds.v[1] == 0.0 and cmds.goal_index[1] == -1
+    # a search turn is never given to a robot the planner controls
+    both = planner.step(poses, 0.2, active=np.array([True, True]), search=np.array([1.0, 1.0]))
+    assert both.goal_index[1] >= 0 and both.v[1] > 0.0  # it drives to its goal
+    planner.stop()
+    stopped = planner.step(poses, 0.3, active=active, search=search)
+    assert stopped.w[1] == 0.0

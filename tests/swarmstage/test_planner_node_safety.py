@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from planner import patterns as P
+from planner.failures import LOST_GOAL_AFTER, SEARCH_REST
 from planner.show import Show, Step
 from swarmstage.bus import keys, loopback_endpoint, open_session
 from swarmstage.config import load_bus
@@ -207,7 +208,7 @@ def test_a_robot_lost_for_more_than_a_second_loses_its_goal_and_rejoins(node, ep
     truth[1] = [-0.25, 0.0, np.pi / 2]  # robot 2 in robot 1's way to the disk
     last_detected, back, dt = 0.1, 3.0, 0.1
     n = len(IDS)
-    gap, frozen, goal = np.inf, None, None
+    gap, frozen, goal, turns = np.inf, None, None, 0
     for k in range(40):
         t = round(0.1 + k * dt, 10)
         lost = t - last_detected
@@ -223,7 +224,10 @@ def test_a_robot_lost_for_more_than_a_second_loses_its_goal_and_rejoins(node, ep
         if seen and t < back:
             goal = cmds.goal_index[1]
         elif lost > 0.25 and t < back:  # not fresh: stopped, at its last pose
-            assert cmds.v[1] == 0.0 and cmds.w[1] == 0.0, t
+            # lost for 1 s past the loss rule's 1 s, it is searched for: a turn on the spot
+            searched = lost >= LOST_GOAL_AFTER + SEARCH_REST - 1e-9
+            assert cmds.v[1] == 0.0 and cmds.w[1] in ((0.0, 1.0) if searched else (0.0,)), t
+            turns += int(cmds.w[1] != 0.0)
             if frozen is None:
                 frozen = truth[1].copy()
             np.testing.assert_array_equal(p.poses[1], frozen)
@@ -242,6 +246,7 @@ def test_a_robot_lost_for_more_than_a_second_loses_its_goal_and_rejoins(node, ep
         others = np.delete(truth[:, :2], 1, axis=0)
         gap = min(gap, float(np.linalg.norm(others - truth[1, :2], axis=1).min()))
     assert p.loss.dropped == [(1.2, 1)] and p.loss.rejoined == [(back, 1)]
+    assert turns == 9  # lost 2 s at 2.1 s: turning until back at 3.0 s
     assert frozen is not None and np.linalg.norm(frozen[:2] - [-0.25, 0.0]) < 0.03
     # never touched, and avoided closely (robot 1 heads straight through it otherwise)
     assert 2 * epuck.radius - 1e-3 <= gap < 3 * epuck.radius, gap
@@ -359,8 +364,10 @@ def test_a_lost_robot_stays_an_obstacle_across_regenerations_and_steps(node, epu
 
     path, cmds = _closed_loop(p, truth, 250, seen=seen)
     # robot 2 drove one tick (4 mm) and never moved again: an obstacle at its last seen
-    # pose all along, without a goal after 1.1 s
-    np.testing.assert_array_equal(path[1:, 1], np.broadcast_to(path[0, 1], (249, 3)))
+    # pose all along, without a goal after 1.1 s; searched for, it only turns on the spot
+    np.testing.assert_array_equal(path[1:, 1, :2], np.broadcast_to(path[0, 1, :2], (249, 2)))
+    turning = np.array([c.w[1] for c in cmds]) != 0.0
+    assert turning.any() and all(c.v[1] == 0.0 for c in cmds[1:])
     np.testing.assert_array_equal(p.poses[1], lost_place)
     others = np.delete(path[:, :, :2], 1, axis=1)
     gaps = np.linalg.norm(others - path[:, 1:2, :2], axis=2)

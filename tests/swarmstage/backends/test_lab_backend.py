@@ -309,7 +309,10 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
             latency2 = robots.halted_after(t_stop2)
             pc2 = radio.gate.halted_at - t_stop2
             assert latency2 <= TICK + SLACK
-            assert radio.tap.stops == radio.gate.halts == 2
+            # both stops reached the tap; the planner's "stopped" show state may reach the tap
+            # before its own copy of the query (another thread) and halt the open gate too
+            assert radio.tap.stops == 2
+            assert radio.gate.halts == radio.tap.stops + radio.tap.state_halts <= 4
             if busy > TICK:  # the planner was inside its tick: that tick's motion came late
                 assert radio.gate.zeroed >= 1  # and went out as a stop
             with capsys.disabled():

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from planner.failures import SEARCH_REST, FailureRule
 from simrobots.camera import Occlusion
 from swarmstage.backends.sim import run_full
 from swarmstage.bus import loopback_endpoint
@@ -61,9 +62,14 @@ def test_full_loop_robot_out_of_view_loses_its_goal_after_one_second(epuck, tmp_
     # the three others keep goals from the regenerated set (the show goes on)
     others = np.delete(np.arange(4), ROW)
     assert np.isfinite(tr["goal"][(t >= dropped) & (t < t1)][:, others, 0]).all()
-    # stopped while out of view (0.25 s stale + the radio's tick): where it stood
+    # stopped while out of view (0.25 s stale + the radio's tick): where it stood; from 1 s
+    # after its goal was dropped it is searched for, turning on the spot (planner.failures)
     out = (t >= t0 + 0.5) & (t < t1)
-    assert np.all(cmd[out] == 0.0)
+    assert np.all(cmd[out, 0] == 0.0)
+    # (lost for lost_goal_after + SEARCH_REST: the drop came up to a tick after the 1 s)
+    searching = out & (t >= dropped + SEARCH_REST - 0.1 - 1e-6)
+    assert np.all(cmd[out & ~searching, 1] == 0.0)
+    assert set(np.unique(cmd[searching, 1])) == {0.0, FailureRule().probe_rate}
     assert np.ptp(pose[out, :2], axis=0).max() < 1e-3
     # back: ID locked again, a goal again before the run ends, driving to it
     back = float(t[(t >= t1) & has][0])

@@ -139,24 +139,33 @@ def test_each_role_can_do_exactly_its_row(hub, role):
             )
         )
         tokens = [c.liveliness().declare_token(f"swarmstage/{arena}/alive/{n}") for n in NODES]
-        time.sleep(1.0)  # declarations propagate
-        for ke in full.values():
-            c.put(ke, role.encode())
-            h.put(ke, b"hub")
         query_answered: set[str] = set()
-        for k, ke in full.items():
-            for reply in c.get(ke, timeout=0.5):
-                if reply.ok is not None and reply.ok.payload.to_bytes() == b"hub":
-                    query_answered.add(k)
-        for ke in full.values():
-            list(h.get(ke, payload=b"from-hub", timeout=0.5))
-        _wait(lambda: False, 0.5)
         got = {
             "put": heard_by_hub,
             "subscribe": heard_by_role,
             "query": query_answered,
             "queryable": served_by_role,
         }
+
+        def every_allowed_done() -> bool:
+            return all(k in got[verb] for verb in VERBS for k in KEYS if expected(role, verb, k))
+
+        # declarations propagate asynchronously (slower on a loaded machine): try every verb in
+        # rounds until all that the table allows has worked, then once more so that what it
+        # forbids had as fair a chance to get through
+        deadline, extra = time.monotonic() + 20.0, 1
+        while extra >= 0 and time.monotonic() < deadline:
+            extra -= int(every_allowed_done())
+            for ke in full.values():
+                c.put(ke, role.encode())
+                h.put(ke, b"hub")
+            for k, ke in full.items():
+                for reply in c.get(ke, timeout=0.5):
+                    if reply.ok is not None and reply.ok.payload.to_bytes() == b"hub":
+                        query_answered.add(k)
+            for ke in full.values():
+                list(h.get(ke, payload=b"from-hub", timeout=0.5))
+            _wait(lambda: False, 0.2)
         wrong = [
             (verb, k, k in got[verb])
             for verb in VERBS
