@@ -17,13 +17,13 @@ node stops it while its pose is not fresh). It is active again from its first de
 that change of the active set regenerates the goals: it joins at that regeneration.
 
 A lost robot is *searched for* (:meth:`LostRobots.search`): lost for ``lost_goal_after`` +
-``SEARCH_REST`` (2 s, about 1 s after its goal was dropped) it is commanded, like a failed robot, to turn on the spot (``probe_rate``
-for ``probe_time`` every ``probe_every``). The tracker finds robots by their LEDs, and a robot
-that stands still where an LED merges with a reflection, or with its neighbour's, stays unseen
-for as long as it stands (issue 17): turning moves its R and F LEDs 18 mm per radian, off the
-reflection, and the tracker sees it again. Its disc does not move, so the turn can hit no one
-wherever the robot really is; the planner node asks for it only while poses come in (a dead
-camera stops every robot).
+``SEARCH_REST`` (2 s, about 1 s after its goal was dropped) it is commanded, like a failed
+robot, to turn on the spot (``probe_rate`` for ``probe_time`` every ``probe_every``). The
+tracker finds robots by their LEDs, and a robot that stands still where an LED merges with a
+reflection, or with its neighbour's, stays unseen for as long as it stands (issue 17): turning
+moves its R and F LEDs 18 mm per radian, off the reflection, and the tracker sees it again.
+Its disc does not move, so the turn can hit no one wherever the robot really is; the planner
+node asks for it only while poses come in (a dead camera stops every robot).
 
 Pure and vectorised: one call of :meth:`FailureDetector.update` per control tick, (n,) arrays in
 the planner's robot order.
