@@ -324,10 +324,14 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
                 )
             reply = request(session, cfg.keys.show, ShowRequest("goto", step=0), ShowReply)
             assert reply.ok and reply.state == "moving"
-            if robots.wait(moving, 30.0) is None:
-                # both stops were asserted above; moving again after them is what failed in
-                # the loaded suite (1 of 4 runs, also on e05d11e): not yet diagnosed
-                pytest.xfail("the robots did not move again within 30 s of goto 0 (loaded)")
+            # moving again after both stops (once missed in a loaded suite on e05d11e; the
+            # planner's own account says why if it happens again)
+            t_goto = time.monotonic()
+            assert robots.wait(moving, 60.0) is not None, (
+                f"not moving {time.monotonic() - t_goto:.0f} s after goto 0: gate closed "
+                f"{radio.gate.closed}, tap releases {radio.tap.releases} (show state "
+                f"{radio.tap.state_releases}); {_why(lab)}"
+            )
         # a dead camera: after pose_timeout the planner commands every robot to stand still
         lab.threads["camera"].join()
         t_cam = time.monotonic()

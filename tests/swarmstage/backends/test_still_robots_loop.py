@@ -149,11 +149,10 @@ def test_reproduction_1_a_robot_stopped_beside_a_reflection_is_seen(reproduction
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,  # it passed in one run of the merged main: the defect does not show every run
-    reason="issue 17, open: robot row 0 stops with R and F merged into a streak; seen by C "
-    "alone it is anonymous, never identified again, and its goal is lost for good",
-)
 def test_reproduction_1_no_robot_is_lost_for_good(reproduction_1):
+    # robot row 0 could stop with R and F merged into a streak and be seen by C alone, an
+    # anonymous robot never identified again; a lost robot now turns on the spot now and then
+    # (planner.failures.LostRobots.search) until the tracker sees it again
     result, frames, loss = reproduction_1
     assert lost_for_good(loss) == []
+    assert result.completed and not any(t.out_of_pattern for t in result.transitions)

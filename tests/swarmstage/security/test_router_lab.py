@@ -143,12 +143,9 @@ def test_a_three_machine_lab_through_a_router(tmp_path):
                 summary_line = line
         summary = json.loads(summary_line)
         assert summary["contacts"] == 0
-        if not summary["completed"]:
-            # issue 17's truthful summary: a robot still lost or without a goal at a step's end
-            # (after the tracker's restart) is out of the pattern; contact-free, not converged
-            pytest.xfail(
-                f"issue 17 open: not completed after the restart: {summary['transitions']}"
-            )
+        # every robot back in the pattern after the tracker's restart (issue 17's truthful
+        # summary: a robot still lost at a step's end would count out of it)
+        assert summary["completed"], summary["transitions"]
     finally:
         for p in procs.values():
             if p.poll() is None:
