@@ -424,8 +424,9 @@ class PlannerNode:
             keep_clear=None if lost_path is None else lost_path[0],
             goal_motion=self.runner.goal_motion,
             # lost robots turn on the spot now and then to be seen again, but only while poses
-            # come in: a dead camera (pose_timeout) stops every robot
-            search=self.loss.search(stamp) if self.valid.any() else None,
+            # come in and others are seen: a dead camera (pose_timeout) or a tracker that
+            # lags behind stops every robot
+            search=self.loss.search(stamp) if self.valid.any() and active.any() else None,
         )
         step = self.runner.step if self.runner.state in ("moving", "holding") else NO_STEP
         clock = (self.runner.anim_start, self.runner.anim_end)
