@@ -201,6 +201,27 @@ def _resolve(name_or_path: str | Path, sub: str) -> Path:
     return config_dir() / sub / f"{name_or_path}.toml"
 
 
+def builtin_names(sub: str) -> list[str]:
+    """Names of the built-in files in ``config/<sub>/`` (their stems, sorted)."""
+    return sorted(p.stem for p in (config_dir() / sub).glob("*.toml"))
+
+
+def builtin_path(name_or_path: str | Path, sub: str, what: str) -> Path:
+    """A config file path: an existing file or a .toml path as given, else the built-in
+    ``config/<sub>/<name>.toml``; a name without one is a ConfigError listing the built-in
+    names (``what``: the kind of file, "show", "campaign spec")."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    path = config_dir() / sub / f"{name_or_path}.toml"
+    if not path.exists():
+        raise ConfigError(
+            f"{name_or_path}: no such {what} (built-in: {', '.join(builtin_names(sub))}; "
+            "or give a path to a .toml file)"
+        )
+    return path
+
+
 # --------------------------------------------------------------------------------------------
 # Arena and camera
 

@@ -35,8 +35,9 @@ from swarmstage.config import (
     ConfigError,
     Where,
     array,
+    builtin_names,
+    builtin_path,
     check_keys,
-    config_dir,
     integer,
     load_arena,
     load_robot_type,
@@ -84,21 +85,12 @@ class LoadedShow:
 
 def builtin_shows() -> list[str]:
     """Names of the shows in config/shows/."""
-    return sorted(p.stem for p in (config_dir() / "shows").glob("*.toml"))
+    return builtin_names("shows")
 
 
 def show_path(name_or_path: str | Path) -> Path:
     """A show file path: an existing file or a .toml path as given, else a built-in name."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        return p
-    path = config_dir() / "shows" / f"{name_or_path}.toml"
-    if not path.exists():
-        raise ConfigError(
-            f"{name_or_path}: no such show (built-in: {', '.join(builtin_shows())}; "
-            "or give a path to a .toml file)"
-        )
-    return path
+    return builtin_path(name_or_path, "shows", "show")
 
 
 def scale_for(robots: int, drawn_for: int) -> float:

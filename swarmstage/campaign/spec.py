@@ -19,8 +19,9 @@ from typing import Any
 from swarmstage.config import (
     ConfigError,
     Where,
+    builtin_names,
+    builtin_path,
     check_keys,
-    config_dir,
     integer,
     number,
     read_toml,
@@ -134,21 +135,12 @@ class CampaignSpec:
 
 def builtin_specs() -> list[str]:
     """Names of the specs in config/campaigns/."""
-    return sorted(p.stem for p in (config_dir() / "campaigns").glob("*.toml"))
+    return builtin_names("campaigns")
 
 
 def spec_path(name_or_path: str | Path) -> Path:
     """A spec file path: an existing file or a .toml path as given, else a built-in name."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        return p
-    path = config_dir() / "campaigns" / f"{name_or_path}.toml"
-    if not path.exists():
-        raise ConfigError(
-            f"{name_or_path}: no such campaign spec (built-in: {', '.join(builtin_specs())}; "
-            "or give a path to a .toml file)"
-        )
-    return path
+    return builtin_path(name_or_path, "campaigns", "campaign spec")
 
 
 def load_spec(name_or_path: str | Path = "default") -> CampaignSpec:
