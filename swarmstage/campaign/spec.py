@@ -12,7 +12,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -291,34 +293,49 @@ def _perturb(data: Any, where: Where) -> PerturbSpec:
 
 
 def _fail(data: Any, where: Where) -> FailSpec:
-    data = table(data, where)
-    check_keys(data, where, {"probability", "robots", "after"}, set())
-    return FailSpec(
-        probability=_probability(data.get("probability", 0.0), where / "probability"),
-        robots=_int_range(data.get("robots", [1, 2]), where / "robots", minimum=1),
-        after=_range(data.get("after", [0.5, 3.0]), where / "after", nonneg=True),
+    return _event(
+        FailSpec,
+        data,
+        where,
+        robots=partial(_int_range, minimum=1),
+        after=partial(_range, nonneg=True),
     )
 
 
 def _intruder(data: Any, where: Where) -> IntruderSpec:
-    data = table(data, where)
-    check_keys(data, where, {"probability", "radius", "speed", "start"}, set())
-    return IntruderSpec(
-        probability=_probability(data.get("probability", 0.0), where / "probability"),
-        radius=_range(data.get("radius", [0.03, 0.06]), where / "radius", positive=True),
-        speed=_range(data.get("speed", [0.03, 0.08]), where / "speed", positive=True),
-        start=_range(data.get("start", [2.0, 10.0]), where / "start", nonneg=True),
+    return _event(
+        IntruderSpec,
+        data,
+        where,
+        radius=partial(_range, positive=True),
+        speed=partial(_range, positive=True),
+        start=partial(_range, nonneg=True),
     )
 
 
 def _obstacle(data: Any, where: Where) -> ObstacleSpec:
-    data = table(data, where)
-    check_keys(data, where, {"probability", "count", "size"}, set())
-    return ObstacleSpec(
-        probability=_probability(data.get("probability", 0.0), where / "probability"),
-        count=_int_range(data.get("count", [1, 2]), where / "count", minimum=1),
-        size=_range(data.get("size", [0.06, 0.12]), where / "size", positive=True),
+    return _event(
+        ObstacleSpec,
+        data,
+        where,
+        count=partial(_int_range, minimum=1),
+        size=partial(_range, positive=True),
     )
+
+
+def _event(cls: type, data: Any, where: Where, **parsers: Callable[[Any, Where], Any]) -> Any:
+    """An event's table (``[fail]``, ``[intruder]``, ``[obstacle]``) into ``cls``: an optional
+    ``probability`` and the keys of ``parsers``, each validated by its parser; a key left out
+    keeps the dataclass's default."""
+    data = table(data, where)
+    check_keys(data, where, {"probability", *parsers}, set())
+    values: dict[str, Any] = {}
+    if "probability" in data:
+        values["probability"] = _probability(data["probability"], where / "probability")
+    for key, parse in parsers.items():
+        if key in data:
+            values[key] = parse(data[key], where / key)
+    return cls(**values)
 
 
 def _probability(data: Any, where: Where) -> float:
