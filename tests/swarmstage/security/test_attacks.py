@@ -9,7 +9,6 @@ end. One run serves every test of the module (a full show is minutes of wall tim
 from __future__ import annotations
 
 import datetime as dt
-import json
 import logging
 import os
 import subprocess
@@ -22,12 +21,11 @@ import pytest
 
 from swarmstage.backends.sim import run_sim
 from swarmstage.bus import free_port, open_session, tls_endpoint
-from swarmstage.messages import ShowReply, ShowRequest
-from swarmstage.node import request
 from swarmstage.security.certs import init_ca, issue
 from swarmstage.shows import load_show
 from swarmstage.simulation import SimOptions
 from swarmstage.stack import Stack
+from tests.swarmstage.security.outsiders import Collect, ask_show, reports
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
@@ -44,15 +42,6 @@ def viewer_example() -> str:
     begin = next(i for i in range(start + 1, len(lines)) if lines[i].strip() == "```python")
     end = next(i for i in range(begin + 1, len(lines)) if lines[i].strip() == "```")
     return "\n".join(lines[begin + 1 : end]) + "\n"
-
-
-class Collect(logging.Handler):
-    def __init__(self) -> None:
-        super().__init__(logging.INFO)
-        self.lines: list[str] = []
-
-    def emit(self, record: logging.LogRecord) -> None:
-        self.lines.append(record.getMessage())
 
 
 @pytest.fixture(scope="module")
@@ -126,13 +115,9 @@ def attacked(epuck, tmp_path_factory):
         elif tick == STOP_TICK:
             cm = open_session(stack.bus, "connect", tls, identity="operator")
             operator["cm"], operator["session"] = cm, cm.__enter__()
-            session = operator["session"]
-            operator["stop"] = request(session, stack.keys.show, ShowRequest("stop"), ShowReply)
-            operator["stop_t"] = t
+            ask_show(operator, operator["session"], stack.keys.show, "stop", t)
         elif tick == NEXT_TICK:
-            session = operator["session"]
-            operator["next"] = request(session, stack.keys.show, ShowRequest("next"), ShowReply)
-            operator["next_t"] = t
+            ask_show(operator, operator["session"], stack.keys.show, "next", t)
 
     collect = Collect()
     watched = logging.getLogger("swarmstage.bus")
@@ -144,18 +129,10 @@ def attacked(epuck, tmp_path_factory):
         watched.removeHandler(collect)
         if "cm" in operator:
             operator["cm"].__exit__(None, None, None)
-        reports = {}
-        for name, p in procs.items():
-            try:
-                out, _ = p.communicate(timeout=60)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                out, _ = p.communicate()
-            if name != "viewer-client" and out and out.strip():
-                reports[name] = json.loads(out.strip().splitlines()[-1])
+        reported = reports(procs, skip=("viewer-client",))
     return {
         "result": result,
-        "reports": reports,
+        "reports": reported,
         "log": collect.lines,
         "seen": seen,
         "operator": operator,

@@ -7,7 +7,6 @@ finishes. One run serves every test of the module."""
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import subprocess
@@ -19,26 +18,16 @@ import pytest
 
 from swarmstage.backends.sim import run_sim
 from swarmstage.bus import loopback_endpoint
-from swarmstage.messages import ShowReply, ShowRequest
-from swarmstage.node import request
 from swarmstage.shows import load_show
 from swarmstage.simulation import SimOptions
 from swarmstage.stack import Stack
+from tests.swarmstage.security.outsiders import Collect, ask_show, reports
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
 LIAR = HERE / "liar.py"
 N = 6
 STOP_TICK, NEXT_TICK = 200, 250
-
-
-class Collect(logging.Handler):
-    def __init__(self) -> None:
-        super().__init__(logging.INFO)
-        self.lines: list[str] = []
-
-    def emit(self, record: logging.LogRecord) -> None:
-        self.lines.append(record.getMessage())
 
 
 @pytest.fixture(scope="module")
@@ -68,17 +57,13 @@ def lied_to(epuck):
             seen["halts_before_stop"] = radio.gate.halts
             seen["state_halts_before_stop"] = radio.tap.state_halts
         elif tick == STOP_TICK:
-            session = ctx.sim.node.session
-            operator["stop"] = request(session, stack.keys.show, ShowRequest("stop"), ShowReply)
-            operator["stop_t"] = t
+            ask_show(operator, ctx.sim.node.session, stack.keys.show, "stop", t)
             lie("started")
         elif tick == NEXT_TICK - 1:
             seen["closed_before_next"] = radio.gate.closed
             seen["state_releases_before_next"] = radio.tap.state_releases
         elif tick == NEXT_TICK:
-            session = ctx.sim.node.session
-            operator["next"] = request(session, stack.keys.show, ShowRequest("next"), ShowReply)
-            operator["next_t"] = t
+            ask_show(operator, ctx.sim.node.session, stack.keys.show, "next", t)
 
     collect = Collect()
     watched = [logging.getLogger("swarmstage.bus"), logging.getLogger("swarmstage.safety")]
@@ -89,16 +74,8 @@ def lied_to(epuck):
     finally:
         for lg in watched:
             lg.removeHandler(collect)
-        reports = {}
-        for name, p in procs.items():
-            try:
-                out, _ = p.communicate(timeout=60)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                out, _ = p.communicate()
-            if out.strip():
-                reports[name] = json.loads(out.strip().splitlines()[-1])
-    return {"result": result, "reports": reports, "log": collect.lines, "seen": seen,
+        reported = reports(procs)
+    return {"result": result, "reports": reported, "log": collect.lines, "seen": seen,
             "operator": operator}  # fmt: skip
 
 
