@@ -36,6 +36,18 @@ def robots():
     r.close()
 
 
+def swarmstage_show(
+    verb: str, lab_file: Path, *options: str, timeout: int = 20
+) -> subprocess.CompletedProcess:
+    """``swarmstage show VERB --config LAB_FILE [OPTIONS] --timeout TIMEOUT`` (the operator's
+    command, ``timeout`` s for the planner's answer), in a process of its own."""
+    command = ["show", verb, "--config", str(lab_file), *options, "--timeout", str(timeout)]
+    return subprocess.run(
+        [sys.executable, "-m", "swarmstage", *command],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+
+
 @pytest.mark.slow
 def test_a_lab_run_over_mtls_and_the_operators_stop(recording, robots, tmp_path):  # noqa: F811
     lab_file = write_lab(tmp_path, recording, robots.port)
@@ -50,32 +62,19 @@ def test_a_lab_run_over_mtls_and_the_operators_stop(recording, robots, tmp_path)
     lab.start()
     try:
         assert robots.wait(moving, 180.0) is not None, "the show never started over mTLS"
-        show = [sys.executable, "-m", "swarmstage", "show"]
-        status = subprocess.run(
-            [*show, "status", "--config", str(lab_file), "--timeout", "20"],
-            cwd=ROOT, capture_output=True, text=True, timeout=120,
-        )  # fmt: skip
+        status = swarmstage_show("status", lab_file)
         assert status.returncode == 0, status.stderr
         assert status.stdout.startswith("ok: moving, show paper")
         # a viewer may not stop the show: the planner never hears it
-        refused = subprocess.run(
-            [*show, "stop", "--config", str(lab_file), "--role", "viewer", "--timeout", "5"],
-            cwd=ROOT, capture_output=True, text=True, timeout=120,
-        )  # fmt: skip
+        refused = swarmstage_show("stop", lab_file, "--role", "viewer", timeout=5)
         assert refused.returncode == 3, refused.stdout + refused.stderr
         # the show goes on: the planner's state is still moving, and the wheels turn (at once on
         # an idle machine; on a loaded one the planner may hold the robots a while for stale
         # poses, which is not a stop)
-        again = subprocess.run(
-            [*show, "status", "--config", str(lab_file), "--timeout", "20"],
-            cwd=ROOT, capture_output=True, text=True, timeout=120,
-        )  # fmt: skip
+        again = swarmstage_show("status", lab_file)
         assert again.returncode == 0 and again.stdout.startswith("ok: moving"), again.stdout
         assert robots.wait(moving, 30.0) is not None, _why(lab)
-        stop = subprocess.run(
-            [*show, "stop", "--config", str(lab_file), "--timeout", "20"],
-            cwd=ROOT, capture_output=True, text=True, timeout=120,
-        )  # fmt: skip
+        stop = swarmstage_show("stop", lab_file)
         assert stop.returncode == 0, stop.stderr
         assert stop.stdout.startswith("ok: stopped")
         assert robots.wait(halted, 5.0) is not None
