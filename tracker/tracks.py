@@ -468,8 +468,14 @@ class TrackManager:
         slots, cols, orient, axis = slots[update], cols[update], orient[update], axis[update]
         theta = wrap_angle(axis + np.where(orient == 1, 0.0, np.pi))
         mid = pairs.mid[cols]
+        self._measured(slots, mid, theta, t)
+
+    def _measured(self, slots: np.ndarray, mid: np.ndarray, theta: np.ndarray, t: float) -> None:
+        """Tracks ``slots`` measured at ``t`` s at ``mid`` (k, 2) m, heading ``theta`` (k,) rad
+        (wrapped): velocity and turn rate move ``smoothing`` of the way to the ones measured
+        since their last detection, the pose is the measurement, ``t_seen`` is ``t``."""
         dt = np.maximum(t - self.t_seen[slots], 1e-6)
-        a = cfg.smoothing
+        a = self.cfg.smoothing
         v_meas = (mid - self.pos[slots]) / dt[:, None]
         w_meas = wrap_angle(theta - self.theta[slots]) / dt
         self.vel[slots] += a * (v_meas - self.vel[slots])
@@ -580,15 +586,7 @@ class TrackManager:
         used[idx[anchor]] = True
         used[idx[jc[jc >= 0]]] = True
         theta = wrap_angle(theta)
-        dt = np.maximum(t - self.t_seen[slots], 1e-6)
-        a = cfg.smoothing
-        v_meas = (mid - self.pos[slots]) / dt[:, None]
-        w_meas = wrap_angle(theta - self.theta[slots]) / dt
-        self.vel[slots] += a * (v_meas - self.vel[slots])
-        self.omega[slots] += a * (w_meas - self.omega[slots])
-        self.pos[slots] = mid
-        self.theta[slots] = theta
-        self.t_seen[slots] = t
+        self._measured(slots, mid, theta, t)
         self.partial[slots] = True
 
     def birth(self, t: float, poses: np.ndarray) -> np.ndarray:
