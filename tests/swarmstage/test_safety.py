@@ -118,6 +118,21 @@ def test_all_stop_reaches_every_robot(robots):
     assert all(bank.robots[int(a)].leds.max() == 0 for a in ADDRESSES)  # LEDs off too
 
 
+def _tap_and_planner(tap_session, planner_session, k, gate):
+    """A StopTap for ``gate`` on ``tap_session`` and the planner's Node on
+    ``planner_session``, whose session answers the show queryable ("moving"), once the tap
+    has learnt the planner session's zenoh id from the answer: (tap, planner, the
+    queryable)."""
+    tap = StopTap(tap_session, k.show, gate, k.show_state)
+    planner = Node("planner", planner_session, k)
+    answer = planner_session.declare_queryable(
+        k.show, lambda q: q.reply(k.show, ShowReply(True, "moving").encode())
+    )
+    planner.mark_ready()
+    assert _until(lambda: tap._planner == str(planner_session.zid()))
+    return tap, planner, answer
+
+
 def test_the_tap_follows_the_planners_show_state(robots):
     """A stop or goto query that missed the tap: the planner's published show state halts an
     open gate and releases a closed one; a step the show itself moved on to releases nothing."""
@@ -127,14 +142,7 @@ def test_the_tap_follows_the_planners_show_state(robots):
         open_session(BusConfig(), "listen", ep) as s1,
         open_session(BusConfig(), "connect", ep) as s2,
     ):
-        tap = StopTap(s1, k.show, gate, k.show_state)
-        planner = Node("planner", s2, k)
-        # the planner's session answers the show queryable: the tap learns its zenoh id
-        answer = s2.declare_queryable(
-            k.show, lambda q: q.reply(k.show, ShowReply(True, "moving").encode())
-        )
-        planner.mark_ready()
-        assert _until(lambda: tap._planner == str(s2.zid()))
+        tap, planner, answer = _tap_and_planner(s1, s2, k, gate)
         assert planner.wait_matched(k.show_state)
         gate.send(_drive())
         _wheels(bank, lambda w: np.all(w == 300))
@@ -167,13 +175,7 @@ def test_the_tap_refuses_show_states_not_from_the_planner(robots):
         open_session(BusConfig(), "connect", ep) as s2,
         open_session(BusConfig(), "connect", ep) as s3,
     ):
-        tap = StopTap(s1, k.show, gate, k.show_state)
-        planner = Node("planner", s2, k)
-        answer = s2.declare_queryable(
-            k.show, lambda q: q.reply(k.show, ShowReply(True, "moving").encode())
-        )
-        planner.mark_ready()
-        assert _until(lambda: tap._planner == str(s2.zid()))
+        tap, planner, answer = _tap_and_planner(s1, s2, k, gate)
         forger = Node("planner", s3, k)  # claims the name, but it is another session
         assert forger.wait_matched(k.show_state)
         gate.send(_drive())
