@@ -36,6 +36,20 @@ def _nearest_other(world: World, i: int) -> float:
     return float(d.min())
 
 
+def _robot_1_put_beside_robot_0(epuck, speeds: list[float], seed: int) -> World:
+    """Two robots, 0 at the origin and 1 at (0.5, 0.5) m, both heading +x, driving forward at
+    ``speeds`` (2,) m/s; robot 1 put down beside a robot (the only one there is, 0) with the
+    random stream ``seed``: the world after."""
+    world = World(epuck, np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0]]))
+    world.set_command(np.array(speeds), np.zeros(2))
+    rng = np.random.default_rng(seed)
+    moved, used = perturb(
+        world, 0.5, rng, HALF, epuck, np.array([False, True]), place="beside-robot"
+    )
+    assert used == "beside-robot" and moved.tolist() == [1]
+    return world
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_beside_robot_puts_each_robot_down_right_beside_another(epuck, seed):
     world = _world(epuck, 12, seed)
@@ -147,13 +161,7 @@ def test_beside_a_moving_robot_is_never_in_its_way(epuck):
 
     ahead = []
     for seed in range(20):
-        world = World(epuck, np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0]]))
-        world.set_command(np.array([0.1, 0.0]), np.zeros(2))
-        rng = np.random.default_rng(seed)
-        moved, used = perturb(
-            world, 0.5, rng, HALF, epuck, np.array([False, True]), place="beside-robot"
-        )
-        assert used == "beside-robot" and moved.tolist() == [1]
+        world = _robot_1_put_beside_robot_0(epuck, [0.1, 0.0], seed)
         p = world.positions[1]
         end = 0.1 * BESIDE_CLEAR_AHEAD
         closest = np.array([np.clip(p[0], 0.0, end), 0.0])
@@ -195,13 +203,7 @@ def test_a_robot_put_down_driving_is_not_headed_into_its_neighbour(epuck):
     from swarmstage.simulation import BESIDE_CLEAR_AHEAD
 
     for seed in range(20):
-        world = World(epuck, np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.0]]))
-        world.set_command(np.array([0.0, 0.1]), np.zeros(2))
-        rng = np.random.default_rng(seed)
-        moved, used = perturb(
-            world, 0.5, rng, HALF, epuck, np.array([False, True]), place="beside-robot"
-        )
-        assert used == "beside-robot" and moved.tolist() == [1]
+        world = _robot_1_put_beside_robot_0(epuck, [0.0, 0.1], seed)
         x, y, th = world.poses[1]
         path = np.array([x, y]) + np.outer(
             np.linspace(0, 0.1 * BESIDE_CLEAR_AHEAD, 50), [np.cos(th), np.sin(th)]
