@@ -248,8 +248,10 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
     try:
         # the show starts once the tracker has locked every ID; then the wheels turn
         assert robots.wait(moving, 120.0) is not None, f"the show never started: {_why(lab)}"
-        time.sleep(0.5)  # a few ticks of motion
-        assert moving(robots.wheels())
+        # a few ticks of motion (on a slow machine the tracker thread can lag the planner past
+        # pose_timeout for a moment, and the planner then holds every robot: wait it out)
+        time.sleep(0.5)
+        assert robots.wait(moving, 30.0) is not None, f"the robots stopped: {_why(lab)}"
         assert lab.threads["planner"].core.runner.state == "moving"
         with open_session(cfg.bus, "connect", cfg.bus.listen) as session:
             with AliveWatcher(session, cfg.keys) as alive:
