@@ -111,7 +111,9 @@ def check_loopback(endpoint: str) -> str:
     """``tcp/127.0.0.1:PORT`` (or udp, localhost, [::1]) -> the endpoint; anything else is
     a BusError: the built-in config never talks to another machine."""
     m = re.match(r"^(tcp|udp)/(.+):(\d+)$", endpoint)
-    if not m or m.group(2) not in _LOOPBACK_HOSTS or not 0 <= int(m.group(3)) <= 65535:
+    if m and m.group(2) in _LOOPBACK_HOSTS and not 0 <= int(m.group(3)) <= 65535:
+        raise BusError(f"endpoint {endpoint!r}: port {m.group(3)} is out of range (0-65535)")
+    if not m or m.group(2) not in _LOOPBACK_HOSTS:
         raise BusError(
             f"endpoint {endpoint!r}: the built-in config only uses loopback "
             '(tcp/127.0.0.1:PORT); for a lab network set bus.security = "mtls" (tls/HOST:PORT) '

@@ -79,6 +79,12 @@ def test_non_loopback_endpoints_are_refused(endpoint):
         zenoh_config(BusConfig(listen=endpoint), role="listen")
 
 
+def test_a_loopback_endpoint_with_a_port_out_of_range_says_so():
+    with pytest.raises(BusError, match=r"port 174616 is out of range \(0-65535\)"):
+        check_loopback("tcp/127.0.0.1:174616")
+    assert check_loopback("tcp/127.0.0.1:65535") == "tcp/127.0.0.1:65535"
+
+
 def test_lab_config_file_is_loaded_for_the_listening_session_only():
     lab = config_dir() / "zenoh-lab.json5"
     bus = BusConfig(config_file=str(lab))
