@@ -8,7 +8,11 @@ for the others and NH-ORCA avoids it as a static obstacle. A failed robot is *re
 it moves under command again: while failed it is commanded, now and then, to turn on the spot
 (``probe_rate`` rad/s for ``probe_time`` s every ``probe_every`` s: its disc does not move, so
 the probe cannot hit anyone), and one that turns by ``min_turn`` (0.1 rad) in a probe, or whose
-position leaves ``min_travel`` of where it failed, is controllable again.
+position leaves ``min_travel`` of where it failed, is controllable again. A robot commanded to
+turn on the spot is judged by its heading: commanded |w| >= ``min_turn_rate`` (1 rad/s) for
+``window`` on end while its tracked heading turned less than ``min_turn`` in all is failed too
+(a stalled robot facing away from its goal is commanded to turn, v ~ 0, and would otherwise
+never be declared: campaign default seed 0 episode 32 stood 25 s so, its step stuck).
 
 The loss rule (:class:`LostRobots`): a robot not detected for more than ``lost_goal_after``
 (1 s) of stamp time loses its goal (the planner treats it as inactive: goals regenerated for
@@ -38,6 +42,7 @@ import numpy as np
 MIN_SPEED = 0.02  # m/s: a command that should move a robot
 WINDOW = 1.0  # s of such commands ...
 MIN_TRAVEL = 0.01  # m ... over which a working robot moves at least this far
+MIN_TURN_RATE = 1.0  # rad/s: a turn command that should visibly turn a robot within WINDOW
 LOST_GOAL_AFTER = 1.0  # s: a robot not detected for longer loses its goal
 SEARCH_REST = 1.0  # s after the goal is dropped before a lost robot's first search turn
 
@@ -53,14 +58,16 @@ class FailureRule:
     probe_time: float = 1.0
     probe_every: float = 4.0
     min_turn: float = 0.1
+    min_turn_rate: float = MIN_TURN_RATE
 
 
 class FailureDetector:
     """Per-robot state of the failure rule.
 
-    ``update(stamp, poses, tracked, v_commanded)`` is called at the start of a tick with the
-    poses (n, 3) of that tick, ``tracked`` (n,) bool (a pose is known now) and the forward
-    speeds (n,) m/s commanded on the previous tick; it returns ``failed`` (n,) bool. After the
+    ``update(stamp, poses, tracked, v_commanded, w_commanded)`` is called at the start of a
+    tick with the poses (n, 3) of that tick, ``tracked`` (n,) bool (a pose is known now) and the
+    forward speeds (n,) m/s and turn rates (n,) rad/s commanded on the previous tick; it returns
+    ``failed`` (n,) bool. After the
     tick's commands are made, :meth:`probe` gives the turn rates (n,) rad/s for failed robots.
     ``detected`` lists (stamp, row) of every failure declared, ``readmitted`` every re-admission.
     """
@@ -78,9 +85,18 @@ class FailureDetector:
         self._failed_at = np.zeros((n, 3))  # pose when declared failed
         self._failed_stamp = np.zeros(n)  # s
         self._probe_heading = np.zeros(n)  # heading at the start of the current probe, rad
+        self._turn_since = np.full(n, np.nan)  # start of the current stretch of turn commands, s
+        self._turned = np.zeros(n)  # rad turned (|heading change| summed) in that stretch
+        self._heading = np.full(n, np.nan)  # heading at the previous update, rad (NaN: untracked)
+        self._prev_stamp = np.nan  # s, the previous update's
 
     def update(
-        self, stamp: float, poses: np.ndarray, tracked: np.ndarray, v_commanded: np.ndarray
+        self,
+        stamp: float,
+        poses: np.ndarray,
+        tracked: np.ndarray,
+        v_commanded: np.ndarray,
+        w_commanded: np.ndarray | None = None,
     ) -> np.ndarray:
         rule = self.rule
         poses = np.asarray(poses, np.float64).reshape(-1, 3)
@@ -102,6 +118,24 @@ class FailureDetector:
         self._since[restart] = stamp
         self._anchor[restart] = xy[restart]
         stuck = commanded & (stamp - self._since >= rule.window - 1e-9)
+        # turn commands: the heading must follow (summed |change|, so a full turn counts)
+        heading_now = np.where(tracked, poses[:, 2], np.nan)
+        step = np.abs(_wrap(heading_now - self._heading))
+        self._heading = heading_now
+        w = np.zeros(n) if w_commanded is None else np.asarray(w_commanded, np.float64)
+        spin = (np.abs(w) >= rule.min_turn_rate) & tracked & ~commanded & ~self.failed
+        spin &= np.isfinite(step)  # no heading change known: no evidence
+        start = spin & np.isnan(self._turn_since)
+        # the stretch began when the command was given: this tick's change is its effect
+        self._turn_since[start] = self._prev_stamp if np.isfinite(self._prev_stamp) else stamp
+        self._turned[start] = 0.0
+        self._turn_since[~spin] = np.nan
+        self._turned[spin] += step[spin]
+        turned_enough = spin & (self._turned >= rule.min_turn)
+        self._turn_since[turned_enough] = np.nan  # it turns: the window starts again
+        stuck |= spin & ~turned_enough & (stamp - self._turn_since >= rule.window - 1e-9)
+        self._turn_since[stuck] = np.nan
+        self._prev_stamp = float(stamp)
         for i in np.flatnonzero(stuck):
             self.detected.append((float(stamp), int(i)))
         self.failed |= stuck

@@ -124,6 +124,7 @@ class Planner:
         self.backward: np.ndarray | None = None  # (n,) bool: settling robots driving backwards
         self.failures = failures
         self._last_v: np.ndarray | None = None  # (n,) m/s commanded on the previous tick
+        self._last_w: np.ndarray | None = None  # (n,) rad/s commanded on the previous tick
         self._arena_half = arena_half
         self._paths = _paths_for(self.obstacles, robot, arena_half)
         self._goal_paths: tuple[Goals, GoalPaths] | None = None  # the table of self.goals
@@ -200,8 +201,10 @@ class Planner:
         active = np.ones(n, bool) if active is None else np.asarray(active, bool).copy()
         active &= np.all(np.isfinite(poses), axis=1)
         if self.failures is not None:
-            last = self._last_v if self._last_v is not None and self._last_v.shape[0] == n else 0.0
-            active &= ~self.failures.update(stamp, poses, active, np.broadcast_to(last, (n,)))
+            known = self._last_v is not None and self._last_v.shape[0] == n
+            last_v = self._last_v if known else np.zeros(n)
+            last_w = self._last_w if known else np.zeros(n)
+            active &= ~self.failures.update(stamp, poses, active, last_v, last_w)
         if self.velocities is None or self.velocities.shape[0] != n:
             self.velocities = np.zeros((n, 2))
             self.assignment = np.full(n, -1, dtype=np.int64)
@@ -306,7 +309,7 @@ class Planner:
         w[~drive] = 0.0
         holonomic[~drive] = 0.0
         if self.failures is not None:
-            self._last_v = v.copy()
+            self._last_v, self._last_w = v.copy(), w.copy()
             if not self.stopped:  # failed robots turn on the spot now and then (re-admission)
                 probe = self.failures.probe(stamp)
                 w = np.where(probe != 0.0, probe, w)

@@ -33,6 +33,36 @@ def test_commanded_but_still_is_failed_after_one_second():
     assert det.detected == [(declared, 0)]
 
 
+def test_commanded_to_turn_but_not_turning_is_failed_after_one_second():
+    # campaign default seed 0 episode 32: a stalled robot facing away from its goal is
+    # commanded to turn on the spot (v ~ 0, w -4.9 rad/s) and was never declared failed
+    det = FailureDetector()
+    n = 5
+    poses = np.zeros((n, 3))
+    poses[:, 0] = np.arange(n) * 0.2
+    tracked = np.array([True, True, True, True, False])
+    v = np.array([0.0, 0.0, 0.005, 0.0, 0.0])
+    w = np.array([-4.9, 2.0, 2.0 * np.pi, 0.5, -4.9])  # 3: too slow to count; 4: not tracked
+    declared = None
+    for k in range(30):
+        t = 0.1 * k
+        poses[1, 2] = 2.0 * t  # turns as commanded
+        poses[2, 2] = np.mod(2.0 * np.pi * t + np.pi, 2.0 * np.pi) - np.pi  # a full turn a second
+        failed = det.update(t, poses, tracked, v, w)  # robots 0, 3 and 4 never turn
+        if failed[0] and declared is None:
+            declared = t
+        assert not failed[1:].any(), (k, failed)
+    assert declared is not None and abs(declared - 1.0) < 1e-9
+    assert det.detected == [(declared, 0)]
+    # a probe's turn re-admits it as before (then the planner commands it nothing here)
+    w[0] = 0.0
+    for k in range(30, 80):
+        t = 0.1 * k
+        poses[0, 2] = 0.0 if det.probe(t)[0] == 0.0 else poses[0, 2] + 0.1
+        det.update(t, poses, tracked, v, w)
+    assert not det.failed[0] and [r for _, r in det.readmitted] == [0]
+
+
 def test_slow_but_moving_and_untracked_robots_are_not_failed():
     det = FailureDetector()
     poses = np.zeros((2, 3))

@@ -379,7 +379,9 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
     )
     pose = lab.result().trace["pose"]
     seen = np.isfinite(pose[:, :, 0])
-    assert seen[-1].all()  # every robot tracked at the end
+    # every robot tracked at the end (within the last second: on a loaded machine a robot can
+    # miss the very last frame before the camera thread was stopped)
+    assert seen[-10:].any(axis=0).all(), seen[-10:]
     radius = np.hypot(pose[..., 0], pose[..., 1])[seen]
     assert np.max(np.abs(radius - 0.55)) < 0.005
 
@@ -437,7 +439,14 @@ def test_cli_run_processes_operator_and_sigint(recording, robots, tmp_path, caps
         text=True,
     )
     try:
-        assert robots.wait(moving, 120.0) is not None, "the show never started"
+        if robots.wait(moving, 120.0) is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                out, _ = proc.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                out, _ = proc.communicate()
+            pytest.fail(f"the show never started; swarmstage run said:\n{out[-4000:]}")
         assert len(_node_processes(lab)) == 2
         assert main(["show", "status", "--config", str(lab)]) == 0
         with open_session(cfg.bus, "connect", cfg.bus.listen) as session:
