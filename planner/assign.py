@@ -63,7 +63,7 @@ from scipy.spatial.distance import cdist
 from planner import sparse_lap
 
 # the squared distance and the binary heap of the augmenting-path kernels, one copy for both
-from planner.sparse_lap import _c, _heap_pop, _heap_push
+from planner.sparse_lap import _c, _heap_pop, _heap_push, _least_reduced
 
 # Relative round-off allowed in the optimality certificate (against the largest |c - v|) and
 # in the tie-keeping cycle test (against the cycle's cost).
@@ -528,46 +528,9 @@ def _margins(px, py, gx, gy, x, v, second):
     max(0, -second), m^2: 0 for an optimal assignment with its prices (dual feasibility and
     complementary slackness over the full dense cost).
 
-    Written for speed, as r = a_i + b_j - 2 p_i . g_j with a_i = |p_i|^2 - u_i and
-    b_j = |g_j|^2 - v_j (coordinates centred by the caller, so no digits are lost), four goals
-    per pass over the robots, the running minima elementwise (vectorises)."""
+    The pass is :func:`planner.sparse_lap._least_reduced` (square here: n goals)."""
+    _least_reduced(px, py, gx, gy, x, v, second)
     n = px.shape[0]
-    a = np.empty(n)
-    qx = np.empty(n)
-    qy = np.empty(n)
-    for i in range(n):
-        k = x[i]
-        if k < 0:
-            a[i] = np.inf
-        else:
-            u = _c(px, py, gx, gy, i, k) - v[k]
-            a[i] = px[i] * px[i] + py[i] * py[i] - u
-        qx[i] = -2.0 * px[i]
-        qy[i] = -2.0 * py[i]
-        second[i] = np.inf
-    b = np.empty(n)
-    for j in range(n):
-        b[j] = gx[j] * gx[j] + gy[j] * gy[j] - v[j]
-    j = 0
-    while j + 4 <= n:
-        b0, b1, b2, b3 = b[j], b[j + 1], b[j + 2], b[j + 3]
-        x0, x1, x2, x3 = gx[j], gx[j + 1], gx[j + 2], gx[j + 3]
-        y0, y1, y2, y3 = gy[j], gy[j + 1], gy[j + 2], gy[j + 3]
-        for i in range(n):
-            ai = a[i]
-            ex = qx[i]
-            ey = qy[i]
-            h0 = ai + b0 + ex * x0 + ey * y0
-            h1 = ai + b1 + ex * x1 + ey * y1
-            h2 = ai + b2 + ex * x2 + ey * y2
-            h3 = ai + b3 + ex * x3 + ey * y3
-            second[i] = min(second[i], min(min(h0, h1), min(h2, h3)))
-        j += 4
-    while j < n:
-        for i in range(n):
-            h = a[i] + b[j] + qx[i] * gx[j] + qy[i] * gy[j]
-            second[i] = min(second[i], h)
-        j += 1
     worst = 0.0
     for i in range(n):
         if -second[i] > worst:

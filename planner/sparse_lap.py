@@ -204,8 +204,10 @@ class DenseIndex:
 def _least_reduced(px, py, gx, gy, x, v, second):
     """Each robot's least reduced cost over every goal, relative to its own goal x (n,):
     second[i] = min_j (c_ij - v_j) - (c(i, x_i) - v(x_i)) (<= 0; < 0 when another goal is
-    better). Written as a_i + b_j - 2 p_i . g_j, four goals per pass over the robots (the
-    running minima elementwise vectorise); coordinates centred by the caller."""
+    better; inf for a free robot, x_i < 0). Written as a_i + b_j - 2 p_i . g_j with
+    a_i = |p_i|^2 - u_i and b_j = |g_j|^2 - v_j, four goals per pass over the robots (the
+    running minima elementwise vectorise); coordinates centred by the caller, so no digits
+    are lost."""
     n = px.shape[0]
     m = gx.shape[0]
     a = np.empty(n)
@@ -213,8 +215,11 @@ def _least_reduced(px, py, gx, gy, x, v, second):
     qy = np.empty(n)
     for i in range(n):
         k = x[i]
-        u = _c(px, py, gx, gy, i, k) - v[k]
-        a[i] = px[i] * px[i] + py[i] * py[i] - u
+        if k < 0:
+            a[i] = np.inf
+        else:
+            u = _c(px, py, gx, gy, i, k) - v[k]
+            a[i] = px[i] * px[i] + py[i] * py[i] - u
         qx[i] = -2.0 * px[i]
         qy[i] = -2.0 * py[i]
         second[i] = np.inf

@@ -16,12 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from planner.showrun import CONVERGED_DISTANCE
-from swarmstage.backends.sim import run_sim
-from swarmstage.bus import loopback_endpoint
-from swarmstage.campaign.episodes import build_show, draw, sim_options
+from swarmstage.campaign.episodes import build_show, draw, run_full, sim_options
 from swarmstage.campaign.spec import load_spec
 from swarmstage.config import load_robot_type
-from swarmstage.stack import Stack
 
 
 def run(spec_name: str, seed: int, k: int):
@@ -31,22 +28,14 @@ def run(spec_name: str, seed: int, k: int):
     show = build_show(ep, robot)
     options = sim_options(ep, show)
     got: dict = {}
+    placed: list = []
 
     def hook(ctx, tick: int, t: float) -> None:
         got["ctx"] = ctx
 
-    stack = Stack.for_sim(
-        robot,
-        show,
-        ep["n"],
-        seed=ep["seed"],
-        endpoint=loopback_endpoint(),
-        step_timeout=tuple(ep["step_timeout"]),
-        camera=ep["camera"],
-    )
-    result = run_sim(stack, options, on_tick=hook)
+    result = run_full(robot, show, ep, options, placed, on_tick=hook)
     ctx = got["ctx"]
-    return ep, result, ctx.run.core("planner"), ctx.sim.events.placements
+    return ep, result, ctx.run.core("planner"), placed
 
 
 def report(k: int, ep, result, planner, placements) -> None:

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -441,7 +442,7 @@ def run_episode(ep: dict[str, Any]) -> dict[str, Any]:
         result = run_ideal(robot, show, ep["n"], options)
     else:
         placed: list = []
-        result = _run_full(robot, show, ep, options, placed)
+        result = run_full(robot, show, ep, options, placed)
         record = figures(ep, result, show)
         # where the put-downs went (a "beside" place falls back to anywhere when none is free)
         record["placed"] = [{"t": t, "place": p, "robots": k} for t, p, k in placed]
@@ -449,13 +450,23 @@ def run_episode(ep: dict[str, Any]) -> dict[str, Any]:
     return figures(ep, result, show)
 
 
-def _run_full(robot: Any, show: Any, ep: dict[str, Any], options: Any, placed: list) -> Any:
+def run_full(
+    robot: Any,
+    show: Any,
+    ep: dict[str, Any],
+    options: Any,
+    placed: list,
+    on_tick: Callable[[Any, int, float], None] | None = None,
+) -> Any:
     """The full loop on a free loopback endpoint of its own (another free one if a process
     took it between the look and the bind); ``placed`` gets the simulator's put-downs
-    (time s, place used, robots)."""
+    (time s, place used, robots); ``on_tick`` (ctx, tick, t) is called after each tick too
+    (scripts/campaign_trace.py reads the planner node's core from ctx)."""
 
     def keep(ctx: Any, tick: int, t: float) -> None:
         placed[:] = ctx.sim.events.placements
+        if on_tick is not None:
+            on_tick(ctx, tick, t)
 
     from swarmstage.backends.sim import run_sim
     from swarmstage.bus import BusError, loopback_endpoint
