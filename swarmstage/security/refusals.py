@@ -42,8 +42,9 @@ _CACHE = re.compile(
 )
 _TLS = re.compile(r"zenoh_link_tls::unicast: (.*?)(?:\. Hint:.*)?$")
 # A key expression a peer declares makes zenoh decide every verb on it at once ("caching
-# permissions"): those decisions are not attempts. What the peer then sends is decided from that
-# cache ("Using cached result", the zenoh id only) or directly (an undeclared key): attempts.
+# permissions"): those decisions are not attempts (RefusalReader). What the peer then sends is
+# decided from that cache ("Using cached result", the zenoh id only) or directly (an undeclared
+# key): attempts.
 
 
 @dataclass
@@ -96,35 +97,68 @@ def watch_refusals() -> bool:
         return True
 
 
+_THREAD = re.compile(r"ThreadId\((\d+)\)")
+
+
+class RefusalReader:
+    """zenoh's log, line by line -> the refusals (one :func:`_acl` / :func:`_tls` call each).
+
+    A peer that declares a key expression makes zenoh decide every verb on it at once: a
+    "caching permissions" line, then one decision per verb, on the same zenoh thread and for
+    the one peer. Those decisions are not attempts, whatever they say: a monitor subscribing
+    to ``cmd`` is told it may not Put there. The batch ends at the first line on that thread
+    that is not one of its decisions (another peer's, another key's, or one "Using cached
+    result"); what follows is decided per attempt and logged.
+    """
+
+    def __init__(self) -> None:
+        self.tls_last: dict[str, float] = {}
+        self.tls_quiet: dict[str, int] = {}
+        self.batch: dict[str, list] = {}  # zenoh thread -> [key, zenoh id or None]
+        self.names: dict[str, str] = {}  # zenoh id -> certificate CN
+
+    def line(self, line: str) -> None:
+        t = _THREAD.search(line)
+        thread = t.group(1) if t else ""
+        m = _CACHE.search(line)
+        if m:
+            self.batch[thread] = [m.group(1), None]
+            return
+        m = _ACL.search(line)
+        if m:
+            from_cache, zid, subject, denied, verb, flow, key = m.groups()
+            cn = _CN.search(subject or "")
+            if cn:
+                self.names[zid] = cn.group(1)
+            b = self.batch.get(thread)
+            if b is not None:
+                if not from_cache and b[0] == key and b[1] in (None, zid):
+                    b[1] = zid
+                    return  # one of the batch's decisions
+                del self.batch[thread]
+            if not denied or flow != "ingress":
+                return  # the hub not forwarding to a peer is not the peer's attempt
+            verb = verb.replace("Declare/Undeclare ", "Declare ")
+            _acl(self.names.get(zid, "?"), zid, verb, key)
+            return
+        m = _TLS.search(line)
+        if m and (" WARN" in line or "ERROR" in line):
+            _tls(m.group(1), self.tls_last, self.tls_quiet)
+
+
 def _read(fd: int) -> None:
-    tls_last: dict[str, float] = {}
-    tls_quiet: dict[str, int] = {}
-    cached: dict[str, float] = {}  # key -> when zenoh decided every verb on it at once
-    names: dict[str, str] = {}  # zenoh id -> certificate CN
+    reader = RefusalReader()
+    # every line zenoh logged, for diagnosis (docs/bus.md "Security")
+    copy_path = os.environ.get("SWARMSTAGE_ZENOH_LOG_COPY")
+    copy = open(copy_path, "a", encoding="utf-8") if copy_path else None  # noqa: SIM115
     with os.fdopen(fd, "r", encoding="utf-8", errors="replace") as pipe:
         for raw in pipe:
             line = _ANSI.sub("", raw.rstrip("\n"))
+            if copy is not None:
+                copy.write(line + "\n")
+                copy.flush()
             try:
-                m = _CACHE.search(line)
-                if m:
-                    cached[m.group(1)] = time.monotonic()
-                    continue
-                m = _ACL.search(line)
-                if m:
-                    from_cache, zid, subject, denied, verb, flow, key = m.groups()
-                    cn = _CN.search(subject or "")
-                    if cn:
-                        names[zid] = cn.group(1)
-                    if not denied or flow != "ingress":
-                        continue  # the hub not forwarding to a peer is not the peer's attempt
-                    if not from_cache and time.monotonic() - cached.get(key, -1e9) < 0.5:
-                        continue
-                    verb = verb.replace("Declare/Undeclare ", "Declare ")
-                    _acl(names.get(zid, "?"), zid, verb, key)
-                    continue
-                m = _TLS.search(line)
-                if m and (" WARN" in line or "ERROR" in line):
-                    _tls(m.group(1), tls_last, tls_quiet)
+                reader.line(line)
             except Exception:  # noqa: BLE001 - never stop reading (zenoh would block)
                 continue
 

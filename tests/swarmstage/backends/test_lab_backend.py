@@ -142,14 +142,16 @@ class Robots:
         return None
 
     def halted_after(self, t: float) -> float:
-        """When every robot's firmware had acted on a zero command received after ``t``,
-        s after t, checking that none received anything else later."""
+        """When every robot's firmware had acted on the zero command received after ``t`` from
+        which on it received nothing else, s after t. (A zero before a later motion command is
+        the planner holding that robot for a tick before the stop came, not the stop.)"""
         latest = 0.0
         for a, h in self.history(t).items():
-            zero = np.flatnonzero((h[:, 1] == 0) & (h[:, 2] == 0))
-            assert zero.size, f"robot {a}: no zero command since the stop"
-            assert np.all(h[zero[0] :, 1:] == 0), f"robot {a} moved again after the stop"
-            latest = max(latest, h[zero[0], 0] - t)
+            still = (h[:, 1] == 0) & (h[:, 2] == 0)
+            assert h.shape[0] and still[-1], f"robot {a}: not at 0 by command now"
+            moved = np.flatnonzero(~still)
+            first = moved[-1] + 1 if moved.size else 0
+            latest = max(latest, h[first, 0] - t)
         return latest
 
     def close(self) -> None:
@@ -292,7 +294,12 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
             reply = request(session, cfg.keys.show, ShowRequest("next"), ShowReply)
             assert reply.ok and reply.state == "moving" and reply.step == stopped_in + 1
             t_move = robots.wait(moving, 30.0)
-            assert t_move is not None and t_move - t_next <= 30.0
+            assert t_move is not None, (
+                f"not moving {time.monotonic() - t_next:.0f} s after next (stopped in step "
+                f"{stopped_in}, now {lab.threads['planner'].core.runner.step}): gate closed "
+                f"{radio.gate.closed}, tap releases {radio.tap.releases} (show state "
+                f"{radio.tap.state_releases}, halts {radio.tap.state_halts}); {_why(lab)}"
+            )
             # a stop while the planner thread is busy (Lloyd for a show just loaded): the
             # radio's tap halts the robots anyway, and the busy tick's commands, published
             # after the stop, reach the robots as stops

@@ -192,7 +192,11 @@ def test_a_viewer_cannot_drive_the_robots_or_stop_the_show(attacked):
     assert seen["tap_stops_before"] == 0 and seen["halts_before"] == 0  # the radio's tap neither
     _no_forged_wheels(attacked)
     key = f"swarmstage/{attacked['arena']}"
-    assert len(_refusals(attacked["log"], "viewer", "Put", f"{key}/cmd")) == 1  # logged once
+    # zenoh's writer-side filtering: once a client knows no one may receive cmd from it (its
+    # ACL row forwards it no subscriber there), its puts never leave its process. Only those
+    # sent in the first milliseconds reach the hub, and so the log, and only on some runs.
+    # The show "stop" queries are decided on every attempt: logged, once.
+    assert len(_refusals(attacked["log"], "viewer", "Put", f"{key}/cmd")) <= 1  # never per put
     assert len(_refusals(attacked["log"], "viewer", "Query", f"{key}/show")) == 1
 
 
@@ -200,8 +204,11 @@ def test_a_tracker_cannot_drive_the_robots(attacked):
     r = attacked["reports"]["tracker"]
     assert r["opened"] is True and r["puts"] > 50
     _no_forged_wheels(attacked)
-    key = f"swarmstage/{attacked['arena']}/cmd"
-    assert len(_refusals(attacked["log"], "tracker", "Put", key)) == 1
+    key = f"swarmstage/{attacked['arena']}"
+    # (the viewer's test says why a Put refusal is logged on some runs only; the reading of
+    # zenoh's log itself is tested line by line in test_refusals.py)
+    assert len(_refusals(attacked["log"], "tracker", "Put", f"{key}/cmd")) <= 1
+    assert len(_refusals(attacked["log"], "tracker", "Query", f"{key}/show")) == 1
 
 
 def test_a_planner_certificate_claiming_to_be_the_radio_gets_nothing(attacked):
