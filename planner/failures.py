@@ -43,6 +43,7 @@ MIN_SPEED = 0.02  # m/s: a command that should move a robot
 WINDOW = 1.0  # s of such commands ...
 MIN_TRAVEL = 0.01  # m ... over which a working robot moves at least this far
 MIN_TURN_RATE = 1.0  # rad/s: a turn command that should visibly turn a robot within WINDOW
+STALE_AFTER = 0.25  # s: a robot not detected for longer stands still, keeping its goal
 LOST_GOAL_AFTER = 1.0  # s: a robot not detected for longer loses its goal
 SEARCH_REST = 1.0  # s after the goal is dropped before a lost robot's first search turn
 

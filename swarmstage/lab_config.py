@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from planner.failures import STALE_AFTER
 from planner.robot import RobotType
 from swarmstage.bus import Keys, keys
 from swarmstage.config import (
@@ -37,7 +38,7 @@ from swarmstage.config import (
 from swarmstage.shows import LoadedShow, load_show_request
 
 _LAB_KEYS = {"fleet", "arena", "radio", "bus", "robot_type", "show", "seed"}
-_LAB_KEYS |= {"start_timeout", "pose_timeout", "all_stop_repeats", "processes"}
+_LAB_KEYS |= {"start_timeout", "pose_timeout", "stale_after", "all_stop_repeats", "processes"}
 PROCESS_NODES = ("planner", "tracker")  # the nodes a lab run can start as processes of their own
 _CAMERA_KEYS = {"source", "exposure", "loop", "max_lag"}
 # the device keys (docs/lab.md, "The camera"; tracker.camera_settings.CameraSettings)
@@ -59,6 +60,8 @@ class LabConfig:
     forever; max_lag: s a recording frame may be overdue before it is dropped;
     start_timeout: s of poses after which the show starts with the robots identified so far;
     pose_timeout: s without new poses after which every robot is commanded to stand still;
+    stale_after: s a robot may go undetected (its row's age plus the poses' age at the tick)
+    before it is commanded to stand still, keeping its goal (docs/architecture.md section 13);
     all_stop_repeats: stop-flag frames sent to every robot on shutdown;
     processes: nodes (of PROCESS_NODES) run as processes of their own instead of threads;
     record: rerun .rrd file to write; serve: rerun gRPC port on 127.0.0.1 (None: neither).
@@ -81,6 +84,7 @@ class LabConfig:
     seed: int = 0
     start_timeout: float = 10.0
     pose_timeout: float = 0.5
+    stale_after: float = STALE_AFTER
     all_stop_repeats: int = 3
     processes: tuple[str, ...] = ()
     record: str | None = None
@@ -149,6 +153,12 @@ def load_lab(path: str | Path) -> LabConfig:
         raise (wl / "pose_timeout").error(
             f"must be >= the control period {robot.control_period} s, got {pose_timeout}"
         )
+    stale_after = number(lab.get("stale_after", STALE_AFTER), wl / "stale_after", positive=True)
+    if stale_after > pose_timeout:
+        raise (wl / "stale_after").error(
+            f"must be <= pose_timeout ({pose_timeout} s), got {stale_after}: a robot would "
+            "drive on a pose older than the one at which every robot stops"
+        )
     repeats = integer(lab.get("all_stop_repeats", 3), wl / "all_stop_repeats", minimum=1)
     processes = lab.get("processes", [])
     if not isinstance(processes, list) or not set(processes) <= set(PROCESS_NODES):
@@ -211,6 +221,7 @@ def load_lab(path: str | Path) -> LabConfig:
         seed=seed,
         start_timeout=start_timeout,
         pose_timeout=pose_timeout,
+        stale_after=stale_after,
         all_stop_repeats=repeats,
         processes=tuple(n for n in PROCESS_NODES if n in processes),
         record=record,

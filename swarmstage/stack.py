@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from planner.failures import STALE_AFTER
 from planner.robot import RobotType
 from swarmstage.bus import Keys, keys
 from swarmstage.config import (
@@ -397,6 +398,7 @@ class Stack:
             state_path=self.planner_state,
             pose_timeout=None if self.lockstep else self.pose_timeout,
             step_timeout=self.step_timeout,
+            stale_after=STALE_AFTER if self.lab is None else self.lab.stale_after,
             arena_half=self.arena.arena.half_extent,
             # the failure rule needs poses that follow the commands: not a recorded camera
             detect_failures=self.lab is None or self.lab.live,

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.failures import LOST_GOAL_AFTER, FailureDetector, LostRobots
+from planner.failures import LOST_GOAL_AFTER, STALE_AFTER, FailureDetector, LostRobots
 from planner.planner import Commands, Planner
 from planner.robot import RobotType
 from planner.show import Show
@@ -103,7 +103,7 @@ class PlannerNode:
         state_path: str | Path | None = None,
         pose_timeout: float | None = None,
         step_timeout: tuple[float, float] = (4.0, 30.0),
-        stale_after: float = 0.25,
+        stale_after: float = STALE_AFTER,
         lost_goal_after: float = LOST_GOAL_AFTER,
         obstacle_max_age: float = 0.5,
         arena_half: np.ndarray | None = None,
@@ -153,6 +153,8 @@ class PlannerNode:
         self.age = np.full(n, np.inf)  # s since the last detection, at the poses' stamp
         self.locked = np.zeros(n, bool)  # ID verified in the latest poses
         self.held = 0  # robot-ticks stood still on a stale pose, their goal kept
+        self.late_ticks = 0  # ticks whose newest poses were older than stale_after
+        self._late_warned = -1e9
         self.coast_holds = 0  # robot-ticks held because a track coasted beside an anonymous disk
         self.obstacle_max_age = float(obstacle_max_age)
         self.obstacles: ObstaclesMsg | None = None  # the tracker's newest (obstacles/anonymous)
@@ -411,6 +413,7 @@ class PlannerNode:
         active = self.loss.active(stamp)
         fresh = self.fresh(stamp)
         self.held += int(np.count_nonzero(active & ~fresh))
+        self._warn_late(stamp)
         moving = self.moving_obstacles(stamp, fresh)
         # a lost robot stands somewhere on its coast path: goals made now keep clear of all of
         # it, not only of its coasted pose (docs/architecture.md section 13)
@@ -443,6 +446,24 @@ class PlannerNode:
         self.tick_ms = (time.perf_counter() - t0) * 1e3
         self.ticks += 1
         return cmds
+
+    def _warn_late(self, stamp: float) -> None:
+        """Poses that arrive later than ``stale_after`` after their frames hold every robot,
+        tick after tick, though each is seen: counted in ``late_ticks``; said once per 10 s
+        (a replayed recording on a machine loaded past its cores lagged 0.5 s for minutes)."""
+        if self.first_stamp is None:
+            return
+        lag = stamp - self.last_stamp
+        if lag <= self.stale_after:
+            return
+        self.late_ticks += 1
+        if stamp - self._late_warned >= 10.0:
+            self._late_warned = stamp
+            log.warning(
+                "poses are %.2f s old at the tick (stale_after %.2f s): every robot stands "
+                "still; the camera or tracker is late or has stopped (%d such ticks so far)",
+                lag, self.stale_after, self.late_ticks,
+            )  # fmt: skip
 
     def _ready(self, stamp: float) -> bool:
         if self.ever_locked.all():

@@ -10,6 +10,7 @@ import pytest
 from swarmstage.cli import main
 from swarmstage.config import ConfigError
 from swarmstage.lab_config import load_lab
+from swarmstage.stack import Stack
 from tests.swarmstage.recordings import fleet_on_a_ring, noise_recording
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -46,6 +47,8 @@ def _lab_text(tmp_path: Path, recording: Path, **sections: str) -> Path:
         ({"camera": 'source = "camera:0"\nloop = true'}, "camera.loop", "only a recording"),
         ({"lab": 'show = "paper"\nfleet = "missing.toml"'}, "lab.fleet", "file not found"),
         ({"lab": 'show = "paper"\npose_timeout = 0.05'}, "lab.pose_timeout", "control period"),
+        ({"lab": 'show = "paper"\nstale_after = 0.6'}, "lab.stale_after", "<= pose_timeout"),
+        ({"lab": 'show = "paper"\nstale_after = 0'}, "lab.stale_after", "> 0"),
         ({"lab": 'show = "paper"\nrobot_type = "tank"'}, "lab.robot_type", "fleet's robots"),
         ({"lab": 'show = "paper"\ncolour = 1'}, "lab.colour", "unknown key"),
         ({"monitor": "serve = 70000"}, "monitor.serve", "1..65535"),
@@ -77,6 +80,12 @@ def test_config_relative_paths_and_defaults(recording, tmp_path):
     assert len(cfg.fleet.robots) == 10 and cfg.robot.name == "epuck"
     assert cfg.show.show.name == "paper" and cfg.keys.show == "swarmstage/arena0/show"
     assert cfg.record is None and cfg.serve is None
+    assert cfg.pose_timeout == 0.5 and cfg.stale_after == 0.25  # planner.failures.STALE_AFTER
+    raised = _lab_text(
+        tmp_path, recording, lab='show = "paper"\npose_timeout = 1.5\nstale_after = 1'
+    )
+    stack = Stack.for_lab(load_lab(raised))
+    assert stack.lab.stale_after == 1.0
 
 
 def test_example_lab_config_loads():

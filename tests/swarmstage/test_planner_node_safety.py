@@ -381,3 +381,21 @@ def test_a_lost_robot_stays_an_obstacle_across_regenerations_and_steps(node, epu
     # the last step's goals lie in the left disk, reached by the three (robot 4 back in it)
     final = path[-1, [0, 2, 3], :2]
     assert np.all(np.linalg.norm(final - [-0.65, 0.0], axis=1) < 0.12 + 0.02)
+
+
+@pytest.mark.parametrize("stale_after, held", [(0.25, True), (1.0, False)])
+def test_poses_late_past_stale_after_hold_every_robot_and_are_said_once_per_10_s(
+    node, epuck, caplog, stale_after, held
+):
+    """A replay lagging 0.5 s behind the wall clock: each robot is seen in every frame, but
+    each frame is 0.5 s old at the tick. Held with the default 0.25 s, moving with 1 s."""
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False, stale_after=stale_after)
+    for k in range(150):  # 15 s
+        t = 0.1 + 0.1 * k
+        p.on_poses(_poses(START, t - 0.5, frame=k + 1))
+        cmds = p.step(k, t)
+    assert np.all(cmds.v == 0.0) == held
+    assert np.any(cmds.v != 0.0) != held
+    warned = [r for r in caplog.records if "poses are 0.50 s old at the tick" in r.message]
+    assert p.late_ticks == (150 if held else 0)
+    assert len(warned) == (2 if held else 0)  # at 0.1 s and 10.1 s

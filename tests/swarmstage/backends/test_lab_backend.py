@@ -174,8 +174,12 @@ def robots():
 # On a 2-core machine shared with other test runs the recording's PNG decoding and the tracker
 # can fall up to a second behind: the camera passes frames up to 0.5 s late (a dropped frame is
 # an erasure for the LED code, and too many keep the IDs from locking) and the planner holds the
-# robots only after 1.5 s without fresh poses. Neither changes what the tests measure.
-LAB = "pose_timeout = 1.5"
+# robots only after 1.5 s without fresh poses, and each robot only after 0.75 s without a
+# detection (stale_after: with the default 0.25 s a replay 0.5 s behind held every robot for the
+# whole 120 s wait, 3 busy loops beside it on 2 cores; below the 1 s after which a robot not
+# seen loses its goal, so a dead camera still holds robots by this rule first). None changes
+# what the tests measure.
+LAB = "pose_timeout = 1.5\nstale_after = 0.75"
 CAMERA = "max_lag = 0.5"
 
 
@@ -239,7 +243,8 @@ def _why(lab: LabRun) -> str:
         f"{tracker.frame_ms:.1f} ms last frame; poses "
         f"{time.monotonic() - planner.last_stamp:.3f} s old, row ages up to "
         f"{float(np.max(planner.age, initial=0.0)):.3f} s, "
-        f"{int(planner.locked.sum())} locked, {planner.coast_holds} coast holds"
+        f"{int(planner.locked.sum())} locked, {planner.coast_holds} coast holds, "
+        f"{planner.late_ticks} ticks on late poses"
     )
 
 
