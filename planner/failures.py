@@ -27,7 +27,9 @@ tracker finds robots by their LEDs, and a robot that stands still where an LED m
 reflection, or with its neighbour's, stays unseen for as long as it stands (issue 17): turning
 moves its R and F LEDs 18 mm per radian, off the reflection, and the tracker sees it again.
 Its disc does not move, so the turn can hit no one wherever the robot really is; the planner
-node asks for it only while poses come in (a dead camera stops every robot).
+node asks for it only while poses come in (a dead camera stops every robot). For up to
+``SEARCH_FOR`` (20 s) after the drop the step waits for it (:meth:`LostRobots.awaited`,
+planner.showrun): it neither converges nor times out without the robot.
 
 Pure and vectorised: one call of :meth:`FailureDetector.update` per control tick, (n,) arrays in
 the planner's robot order.
@@ -46,6 +48,7 @@ MIN_TURN_RATE = 1.0  # rad/s: a turn command that should visibly turn a robot wi
 STALE_AFTER = 0.25  # s: a robot not detected for longer stands still, keeping its goal
 LOST_GOAL_AFTER = 1.0  # s: a robot not detected for longer loses its goal
 SEARCH_REST = 1.0  # s after the goal is dropped before a lost robot's first search turn
+SEARCH_FOR = 20.0  # s after the goal is dropped during which the step waits for a lost robot
 
 
 @dataclass(frozen=True)
@@ -220,6 +223,15 @@ class LostRobots:
         cycle = np.mod(age, rule.probe_every)
         turning = (age >= 0.0) & (cycle < rule.probe_time)
         return np.where(turning, rule.probe_rate, 0.0)
+
+    def awaited(self, stamp: float, search_for: float = SEARCH_FOR) -> np.ndarray:
+        """(n,) bool: robots that had a goal, lost now (their goal dropped) for at most
+        ``search_for`` s more: the step waits for them while the search turns them
+        (planner.showrun). Lost for longer, a robot is left out of the pattern (the run's
+        summary says so); never detected, it was never in the pattern."""
+        lost_for = self.lost_for(stamp)
+        dropped = lost_for > self.lost_goal_after + 1e-9
+        return self._ever & dropped & (lost_for <= self.lost_goal_after + search_for)
 
     def active(self, stamp: float) -> np.ndarray:
         """(n,) bool: robots that keep (or get) a goal at the tick stamped ``stamp`` (s)."""

@@ -8,7 +8,12 @@ last one the show is *finished*. ``stop`` halts every robot until ``next``/``got
 A step's timeout lives here, and only here: a step that has not moved on after
 ``timeout_factor * bound + timeout_pad`` seconds, where ``bound`` is max_i(distance_i) / vmax
 at the step's first tick with goals (docs/architecture.md section 10), is recorded in
-``timed_out`` and the show moves on with reason "timeout". Pure logic on the planner's
+``timed_out`` and the show moves on with reason "timeout". A step also waits for robots it was
+drawn with that are lost and still searched for (``awaited``, planner.failures.LostRobots
+.awaited: at most SEARCH_FOR s each): meanwhile it does not converge, and its timeout clock
+stands still (``waited``, s), so a robot the tracker lost at rest is found and rejoins before
+the step moves on (campaign default seed 0 episodes 3, 9, 34 timed out while the search was
+under way). Pure logic on the planner's
 Commands: the same runner serves the ideal loop, the planner node on the bus and the lab PC.
 
 A dynamic step (docs/architecture.md section 12) first forms its a = 0 formation like a static
@@ -73,6 +78,8 @@ class ShowRunner:
         self.converged_since: float | None = None
         self.first_converged: float | None = None  # when the current step first converged
         self.step_started: float | None = None
+        self.waited = 0.0  # s of the current step spent waiting for lost robots
+        self._last_update: tuple[float, bool] | None = None  # (s, waiting) at the last update
         self.bound: float | None = None  # s, the current step's bound (None: no goals yet)
         self.timed_out: list[int] = []  # the steps that timed out, in order
         self.motion: StepMotion | None = None  # the current step's goal motion (dynamic steps)
@@ -85,7 +92,7 @@ class ShowRunner:
         if self.bound is None or self.max_speed is None:
             return None
         extra = self.motion.step.duration if self.motion is not None else 0.0
-        return self.timeout_factor * self.bound + self.timeout_pad + extra
+        return self.timeout_factor * self.bound + self.timeout_pad + extra + self.waited
 
     # ----------------------------------------------------------------------------- animation
     @property
@@ -174,18 +181,33 @@ class ShowRunner:
         self.step = step
         self.state = "moving"
         self.step_started = t
+        self.waited = 0.0
+        self._last_update = None
         self.anim_start = self.anim_end = None
         current = self.show.steps[step]
         self.motion = StepMotion(current) if current.dynamic else None
         return StepChange(step, reason)
 
     # ----------------------------------------------------------------------------- progress
-    def update(self, t: float, distance: np.ndarray, has_goal: np.ndarray) -> StepChange | None:
+    def update(
+        self,
+        t: float,
+        distance: np.ndarray,
+        has_goal: np.ndarray,
+        awaited: np.ndarray | None = None,
+    ) -> StepChange | None:
         """Feed one tick: ``distance`` (n,) m from each robot to its goal, ``has_goal`` (n,)
-        bool. Returns a StepChange when the step advanced (or the show finished), by
+        bool, ``awaited`` (n,) bool robots without a goal the step waits for (lost, searched
+        for). Returns a StepChange when the step advanced (or the show finished), by
         convergence and hold or by the step's timeout."""
         if self.state not in ("moving", "holding") or self.show is None:
+            self._last_update = None
             return None
+        waiting = awaited is not None and bool(np.any(awaited))
+        # the time since the previous update counts as waited if the step waited then
+        if self._last_update is not None and self._last_update[1]:
+            self.waited += max(0.0, t - self._last_update[0])
+        self._last_update = (t, waiting)
         d = np.asarray(distance)[np.asarray(has_goal, bool)]
         if d.size == 0:
             return None
@@ -196,12 +218,12 @@ class ShowRunner:
             if change is not None or self.anim_end is None:
                 return change
         if self.converged_since is None:
-            if np.all(d < CONVERGED_DISTANCE):
+            if not waiting and np.all(d < CONVERGED_DISTANCE):
                 self.converged_since = t
                 self.state = "holding"
                 if self.first_converged is None:
                     self.first_converged = t
-        elif np.any(d > UNCONVERGED_DISTANCE):
+        elif waiting or np.any(d > UNCONVERGED_DISTANCE):
             self.converged_since = None
             self.state = "moving"
         hold = self.show.steps[self.step].hold
@@ -215,7 +237,7 @@ class ShowRunner:
         if (
             timeout is not None
             and self.step_started is not None
-            and t - self.step_started > timeout
+            and t - self.step_started > timeout  # (timeout includes the time waited)
         ):
             self.timed_out.append(self.step)
             return self._goto(self.step + 1, t, "timeout")

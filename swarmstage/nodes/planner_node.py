@@ -433,7 +433,11 @@ class PlannerNode:
         )
         step = self.runner.step if self.runner.state in ("moving", "holding") else NO_STEP
         clock = (self.runner.anim_start, self.runner.anim_end)
-        change = self.runner.update(stamp, cmds.distance, cmds.goal_index >= 0)
+        # the step waits for robots lost and searched for (not failed ones), while poses come
+        awaited = None
+        if self.valid.any():
+            awaited = self.loss.awaited(stamp) & ~self.planner.failed_mask()
+        change = self.runner.update(stamp, cmds.distance, cmds.goal_index >= 0, awaited)
         if change is None and clock != (self.runner.anim_start, self.runner.anim_end):
             self._publish_animation()
         self.node.publish(

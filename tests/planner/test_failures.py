@@ -8,7 +8,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.failures import LOST_GOAL_AFTER, FailureDetector, FailureRule, LostRobots
+from planner.failures import (
+    LOST_GOAL_AFTER,
+    SEARCH_FOR,
+    FailureDetector,
+    FailureRule,
+    LostRobots,
+)
 from planner.patterns import rectangle
 from planner.planner import Planner
 
@@ -181,6 +187,24 @@ def test_a_lost_robot_is_searched_for_by_turning_on_the_spot():
     first = 2.5 + 0.1 * np.arange(10)  # probe_time 1 s: 10 ticks
     np.testing.assert_allclose(on, np.round(np.r_[first, first + 4.0], 10))
     assert sum(w[2] != 0.0 for w in turns.values()) == 20  # 1 s in each 4 s of 8 s
+
+
+def test_a_lost_robot_is_awaited_for_search_for_seconds_after_its_goal_is_dropped():
+    """LostRobots.awaited: robot 1 last detected at 0.5 s is dropped after 1.5 s and awaited
+    until 0.5 + 1 + SEARCH_FOR; robot 0 (detected) and robot 2 (never detected) never are."""
+    lost = LostRobots(3)
+    lost.detected(np.array([0, 1]), np.array([0.0, 0.5]))
+    lost.active(0.5)  # both had a goal
+    awaited = {}
+    for k in range(250):
+        t = round(0.1 * k, 10)
+        lost.detected(np.array([0]), t)
+        lost.active(t)
+        awaited[t] = lost.awaited(t)
+    assert not any(a[0] or a[2] for a in awaited.values())
+    on = [t for t, a in awaited.items() if a[1]]
+    assert on[0] == pytest.approx(1.6) and on[-1] == pytest.approx(0.5 + 1.0 + SEARCH_FOR)
+    assert len(on) == round(SEARCH_FOR / 0.1)
 
 
 def test_the_planner_turns_lost_robots_on_the_spot_only_while_a_step_runs(epuck):

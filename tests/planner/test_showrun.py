@@ -83,3 +83,46 @@ def test_no_timeout_without_a_speed_or_while_stopped():
     assert r.update(100.0, np.ones(2), np.ones(2, bool)) is None and r.timed_out == []
     with pytest.raises(ValueError, match="max_speed"):
         ShowRunner(_show(), max_speed=0.0)
+
+
+def test_a_step_waits_for_an_awaited_robot_neither_converging_nor_timing_out():
+    # timeout 2 x 5 + 1 = 11 s; robot 2 lost (no goal), awaited from 12 s to 17 s
+    r = ShowRunner(_show(), max_speed=0.1, timeout_factor=2.0, timeout_pad=1.0)
+    r.start(10.0)
+    has = np.array([True, True, False])
+    none = np.zeros(3, bool)
+    lost = np.array([False, False, True])
+    far = np.array([0.5, 0.2, np.nan])
+    assert r.update(10.0, far, has, none) is None and r.timeout == pytest.approx(11.0)
+    # the others converged, but the step waits: no hold, no step change
+    at = np.array([0.0, 0.0, np.nan])
+    for k in range(51):
+        assert r.update(12.0 + 0.1 * k, at, has, lost) is None
+        assert r.state == "moving"
+    assert r.waited == pytest.approx(5.0)
+    assert r.timeout == pytest.approx(16.0)  # the clock stood still while it waited
+    # found (no longer awaited) just past the old timeout: the step converges and holds
+    back = np.array([True, True, True])
+    assert r.update(21.5, np.zeros(3), back, none) is None
+    assert r.state == "holding" and r.timed_out == []
+    change = r.update(22.5, np.zeros(3), back, none)
+    assert (change.step, change.reason) == (1, "converged") and r.waited == 0.0
+
+
+def test_an_awaited_robot_sends_a_holding_step_back_to_moving_until_the_search_ends():
+    r = ShowRunner(_show(), max_speed=0.1, timeout_factor=2.0, timeout_pad=1.0)
+    r.start(0.0)
+    has = np.ones(2, bool)
+    assert r.update(0.0, np.array([0.5, 0.0]), has) is None
+    assert r.update(0.1, np.zeros(2), has) is None and r.state == "holding"
+    # robot 1 lost from 0.2 s, its goal dropped, awaited (searched for) until 2.0 s
+    lost, one = np.array([False, True]), np.array([True, False])
+    d = np.array([0.0, np.nan])
+    for k in range(2, 21):
+        assert r.update(0.1 * k, d, one, lost) is None
+        assert r.state == "moving" and r.converged_since is None
+    # the search has ended, the robot never came back: the step goes on without it
+    assert r.update(2.1, d, one, np.zeros(2, bool)) is None and r.state == "holding"
+    assert r.waited == pytest.approx(1.9)
+    change = r.update(3.1, d, one, np.zeros(2, bool))
+    assert (change.step, change.reason) == (1, "converged") and r.timed_out == []

@@ -345,8 +345,9 @@ def test_a_lost_robot_stays_an_obstacle_across_regenerations_and_steps(node, epu
     """docs/architecture.md section 13: robot 2 is last seen at 0.1 s standing between the
     two steps' disks and is never seen again (its rows invalid and unlocked, as the tracker
     sends a lost robot's); robot 4 is lost from 3 s to 5 s (its goal dropped, the goals
-    regenerated twice). For 25 s, over both steps, the three others drive past robot 2 and
-    never come within 2 radii of it; its pose in the planner never changes."""
+    regenerated twice). For 45 s, over both steps, the three others drive past robot 2 and
+    never come within 2 radii of it; its pose in the planner never changes. The first step
+    waits for robot 2 while it is searched for (20 s after the drop, planner.showrun)."""
     d1 = P.disk((0.35, 0.0), 0.12, (255, 0, 0))
     d2 = P.disk((-0.65, 0.0), 0.12, (0, 255, 0))
     show = Show("unit", 4, (Step("right", 1.0, (d1,)), Step("left", 30.0, (d2,))))
@@ -362,10 +363,10 @@ def test_a_lost_robot_stays_an_obstacle_across_regenerations_and_steps(node, epu
         s[3] = not 3.0 <= t < 5.0
         return s
 
-    path, cmds = _closed_loop(p, truth, 250, seen=seen)
+    path, cmds = _closed_loop(p, truth, 450, seen=seen)
     # robot 2 drove one tick (4 mm) and never moved again: an obstacle at its last seen
     # pose all along, without a goal after 1.1 s; searched for, it only turns on the spot
-    np.testing.assert_array_equal(path[1:, 1, :2], np.broadcast_to(path[0, 1, :2], (249, 2)))
+    np.testing.assert_array_equal(path[1:, 1, :2], np.broadcast_to(path[0, 1, :2], (449, 2)))
     turning = np.array([c.w[1] for c in cmds]) != 0.0
     assert turning.any() and all(c.v[1] == 0.0 for c in cmds[1:])
     np.testing.assert_array_equal(p.poses[1], lost_place)
@@ -374,10 +375,12 @@ def test_a_lost_robot_stays_an_obstacle_across_regenerations_and_steps(node, epu
     assert gaps.min() >= 2 * epuck.radius - 1e-3, gaps.min()
     assert all(c.goal_index[1] == -1 for c in cmds[11:])
     assert p.loss.dropped[0] == (1.2, 1) and (5.0, 3) in p.loss.rejoined
-    # both steps ran, and the others passed by it closely (on the way out and back)
+    # both steps ran, the first one waiting out the search (not timing out), and the others
+    # passed by it closely (on the way out and back)
     assert p.runner.step == 1 and p.runner.state in ("moving", "holding")
+    assert p.runner.timed_out == []
     near = gaps.min(axis=1) < 3 * epuck.radius
-    assert near[:100].any() and near[150:].any()
+    assert near[:100].any() and near[230:].any()
     # the last step's goals lie in the left disk, reached by the three (robot 4 back in it)
     final = path[-1, [0, 2, 3], :2]
     assert np.all(np.linalg.norm(final - [-0.65, 0.0], axis=1) < 0.12 + 0.02)
