@@ -1,5 +1,3 @@
-import sys
+from swarmstage.cli import entry
 
-from swarmstage.cli import main
-
-sys.exit(main())
+entry()

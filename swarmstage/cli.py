@@ -43,5 +43,27 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+# Commands whose zenoh sessions run Rust threads that call into Python: they leave without the
+# interpreter's finalization. On Python < 3.14 a Rust thread entering or leaving Python while it
+# finalizes is ended with pthread_exit, whose forced unwind Rust cannot pass ("FATAL: exception
+# not rethrown", exit -6 after a clean stop: once in about 11 `swarmstage run --processes` runs
+# under load; PyO3 issue 6084). Everything of theirs is closed, flushed and written by then.
+_NATIVE_EXIT = frozenset({"run", "node", "router", "sim"})
+
+
+def entry() -> None:
+    """The console script and ``python -m swarmstage``: :func:`main`, then exit."""
+    code = main()
+    if len(sys.argv) > 1 and sys.argv[1] in _NATIVE_EXIT:
+        import logging
+        import os
+
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

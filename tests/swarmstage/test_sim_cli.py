@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import socket
 import subprocess
@@ -11,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from swarmstage.bus import loopback_endpoint
 from swarmstage.cli import main
@@ -190,3 +192,19 @@ def test_progress_on_a_terminal_only(tmp_path):
     assert _progress_lines(text) == [] and "\r" not in text
     done = _sim("--loop", "ideal", "--robots", "4", "--duration", "20")
     assert done.returncode in (0, 1) and done.stderr == "", done.stderr
+
+
+@pytest.mark.parametrize("command, native", [("run", True), ("show", False)])
+def test_entry_leaves_node_commands_without_finalization(monkeypatch, command, native):
+    """swarmstage.cli.entry: `run` (zenoh's Rust threads live) ends in os._exit with main's
+    code, after flushing; `show` exits normally."""
+    import swarmstage.cli as cli
+
+    exits: list[tuple[str, int]] = []
+    monkeypatch.setattr(cli, "main", lambda: 2)
+    monkeypatch.setattr(sys, "argv", ["swarmstage", command, "--config", "x.toml"])
+    monkeypatch.setattr(os, "_exit", lambda code: exits.append(("os._exit", code)))
+    monkeypatch.setattr(logging, "shutdown", lambda: None)  # (pytest's own handlers)
+    with pytest.raises(SystemExit) as e:  # (os._exit, mocked here, never returns)
+        cli.entry()
+    assert exits == ([("os._exit", 2)] if native else []) and e.value.code == 2
