@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
 # Commands whose zenoh sessions run Rust threads that call into Python: they leave without the
 # interpreter's finalization. On Python < 3.14 a Rust thread entering or leaving Python while it
 # finalizes is ended with pthread_exit, whose forced unwind Rust cannot pass ("FATAL: exception
-# not rethrown", exit -6 after a clean stop: once in about 11 `swarmstage run --processes` runs
+# not rethrown", exit -6 after a clean stop: once in about 20 `swarmstage run --processes` runs
 # under load; PyO3 issue 6084). Everything of theirs is closed, flushed and written by then.
 _NATIVE_EXIT = frozenset({"run", "node", "router", "sim"})
 
