@@ -149,12 +149,13 @@ class Planner:
         self._paths = _paths_for(self.obstacles, self.robot, self._arena_half)
         self._goal_paths = None
 
-    def failed_mask(self) -> np.ndarray:
-        """(n,) bool: robots declared failed now (planner.failures; none without the rule)."""
+    def failed_mask(self, n: int) -> np.ndarray:
+        """(n,) bool: robots declared failed now (planner.failures; none without the rule or
+        before its first tick)."""
         failed = None if self.failures is None else self.failures.failed
-        if failed is None:
-            return np.zeros(0 if self.ids is None else self.ids.shape[0], bool)
-        return np.asarray(failed, bool).copy()
+        if failed is None or failed.shape[0] != n:
+            return np.zeros(n, bool)
+        return failed.copy()
 
     def stop(self) -> None:
         """Operator stop: every robot gets v = w = 0 until set_patterns() is called again."""

@@ -433,10 +433,10 @@ class PlannerNode:
         )
         step = self.runner.step if self.runner.state in ("moving", "holding") else NO_STEP
         clock = (self.runner.anim_start, self.runner.anim_end)
-        # the step waits for robots lost and searched for (not failed ones), while poses come
+        # the step waits for robots lost and searched for (not failed ones) while poses come in
         awaited = None
         if self.valid.any():
-            awaited = self.loss.awaited(stamp) & ~self.planner.failed_mask()
+            awaited = self.loss.awaited(stamp) & ~self.planner.failed_mask(self.ids.shape[0])
         change = self.runner.update(stamp, cmds.distance, cmds.goal_index >= 0, awaited)
         if change is None and clock != (self.runner.anim_start, self.runner.anim_end):
             self._publish_animation()

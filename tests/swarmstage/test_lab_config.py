@@ -10,7 +10,6 @@ import pytest
 from swarmstage.cli import main
 from swarmstage.config import ConfigError
 from swarmstage.lab_config import load_lab
-from swarmstage.stack import Stack
 from tests.swarmstage.recordings import fleet_on_a_ring, noise_recording
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -81,11 +80,6 @@ def test_config_relative_paths_and_defaults(recording, tmp_path):
     assert cfg.show.show.name == "paper" and cfg.keys.show == "swarmstage/arena0/show"
     assert cfg.record is None and cfg.serve is None
     assert cfg.pose_timeout == 0.5 and cfg.stale_after == 0.25  # planner.failures.STALE_AFTER
-    raised = _lab_text(
-        tmp_path, recording, lab='show = "paper"\npose_timeout = 1.5\nstale_after = 1'
-    )
-    stack = Stack.for_lab(load_lab(raised))
-    assert stack.lab.stale_after == 1.0
 
 
 def test_example_lab_config_loads():

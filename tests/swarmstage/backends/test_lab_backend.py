@@ -263,6 +263,7 @@ def test_operator_stop_halts_every_robot_within_one_tick(recording, robots, tmp_
         time.sleep(0.5)
         assert robots.wait(moving, 30.0) is not None, f"the robots stopped: {_why(lab)}"
         assert lab.threads["planner"].core.runner.state == "moving"
+        assert lab.threads["planner"].core.stale_after == 0.75  # [lab] stale_after reached it
         with open_session(cfg.bus, "connect", cfg.bus.listen) as session:
             with AliveWatcher(session, cfg.keys) as alive:
                 assert alive.wait_for("planner", timeout=5.0)
