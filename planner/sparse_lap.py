@@ -134,6 +134,13 @@ class PowerIndex:
         self._hy = np.ascontiguousarray(root[1, 0] * gx + root[1, 1] * gy)
         self._qx, self._qy = self._moved(px, py)
         self._grid = _grid_build(self._qx, self._qy, self._hx, self._hy, self._r)
+        self._hs = self._cell_ordered(self._r)
+
+    def _cell_ordered(self, r: np.ndarray) -> np.ndarray:
+        """(m, 3) [hx, hy, r] of the goals in the quadtree's cell order (the cell scans read
+        them consecutively)."""
+        items = self._grid[7]
+        return np.ascontiguousarray(np.column_stack([self._hx[items], self._hy[items], r[items]]))
 
     def lowered(self, v: np.ndarray, before: np.ndarray) -> PowerIndex | None:
         """The index at prices v that are nowhere above the prices ``before`` it was built for
@@ -145,6 +152,7 @@ class PowerIndex:
         out = object.__new__(PowerIndex)
         out.__dict__.update(self.__dict__)
         out._r = np.ascontiguousarray(self._r + (v - before))
+        out._hs = self._cell_ordered(out._r)
         return out
 
     def _moved(self, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -164,6 +172,7 @@ class PowerIndex:
             self._hx,
             self._hy,
             self._r,
+            self._hs,
             k,
             np.zeros(0, np.int64) if own is None else np.ascontiguousarray(own, np.int64),
         )
@@ -444,16 +453,23 @@ def _grid_build(qx, qy, hx, hy, r):
             e = r[j] - alpha[t] - 2.0 * (ax[t] * hx[j] + ay[t] * hy[j])
             if e > rho[t]:
                 rho[t] = e
-    return x0, y0, h, g, levels, off, start, items, alpha, ax, ay, rho
+    # one row per node, what a query reads of it together: alpha + rho (-inf: an empty node),
+    # the plane's slope a and |a|^2
+    node = np.empty((total, 4))
+    for t in range(total):
+        node[t, 0] = alpha[t] + rho[t]
+        node[t, 1] = ax[t]
+        node[t, 2] = ay[t]
+        node[t, 3] = ax[t] * ax[t] + ay[t] * ay[t]
+    return x0, y0, h, g, levels, off, start, items, node
 
 
 @numba.njit(cache=True)
-def _grid_query(
-    x0, y0, h, g, levels, off, start, items, alpha, ax, ay, rho, qx, qy, hx, hy, r, k, own
-):
+def _grid_query(x0, y0, h, g, levels, off, start, items, node, qx, qy, hx, hy, r, hs, k, own):
     """(n, k) int64: for each query point (qx, qy) (inside the built box) the k points
     (hx, hy) of least |h_j - q|^2 - r_j, best first. Exact. ``own`` (n,) int64: a point per
-    query to start from (k = 1: returned unless another is strictly better), or empty."""
+    query to start from (k = 1: returned unless another is strictly better), or empty.
+    hs (m, 3): [hx, hy, r] of the points in cell order (items), what the cell scans read."""
     n = qx.shape[0]
     out = np.empty((n, k), np.int64)
     bv = np.empty(k)
@@ -462,8 +478,11 @@ def _grid_query(
     for i in range(n):
         px = qx[i]
         py = qy[i]
-        cx = max(0, min(int((px - x0) / h), g - 1))
-        cy = max(0, min(int((py - y0) / h), g - 1))
+        # the search starts from the query's cell, or its own point's: the climb and the
+        # siblings of the start cell's ancestors cover every node whatever the start, and the
+        # own point's neighbours are where its competitors are
+        sx = px
+        sy = py
         for t in range(k):
             bv[t] = np.inf
             bi[t] = -1
@@ -473,7 +492,11 @@ def _grid_query(
             dy = hy[j] - py
             bv[0] = dx * dx + dy * dy - r[j]
             bi[0] = j
-        _scan_cell(cy * g + cx, px, py, hx, hy, r, start, items, bv, bi, k, own, i)
+            sx = hx[j]
+            sy = hy[j]
+        cx = max(0, min(int((sx - x0) / h), g - 1))
+        cy = max(0, min(int((sy - y0) / h), g - 1))
+        _scan_cell(cy * g + cx, px, py, hs, start, items, bv, bi, k, own, i)
         for lv in range(levels):
             # the siblings of (lv, cx >> lv, cy >> lv) under their parent
             sx0 = (cx >> (lv + 1)) << 1
@@ -494,25 +517,26 @@ def _grid_query(
                     ix = stack[top + 1]
                     iy = stack[top + 2]
                     t = off[l2] + iy * (g >> l2) + ix
-                    if rho[t] == -np.inf:
-                        continue
+                    top_r = node[t, 0]
+                    if top_r == -np.inf:
+                        continue  # no points
+                    ax = node[t, 1]
+                    ay = node[t, 2]
                     size = h * (1 << l2)
-                    qa = px + ax[t]
-                    qb = py + ay[t]
                     bound = _box_gap(
-                        qa,
-                        qb,
+                        px + ax,
+                        py + ay,
                         x0 + ix * size,
                         y0 + iy * size,
                         x0 + (ix + 1) * size,
                         y0 + (iy + 1) * size,
                     )
-                    bound -= 2.0 * (ax[t] * px + ay[t] * py) + ax[t] * ax[t] + ay[t] * ay[t]
-                    bound -= alpha[t] + rho[t]
+                    bound -= 2.0 * (ax * px + ay * py) + node[t, 3]
+                    bound -= top_r
                     if bound >= bv[k - 1]:
                         continue
                     if l2 == 0:
-                        _scan_cell(iy * g + ix, px, py, hx, hy, r, start, items, bv, bi, k, own, i)
+                        _scan_cell(iy * g + ix, px, py, hs, start, items, bv, bi, k, own, i)
                         continue
                     for ch in range(4):
                         stack[top] = l2 - 1
@@ -525,18 +549,16 @@ def _grid_query(
 
 
 @numba.njit(cache=True, inline="always")
-def _scan_cell(c, px, py, hx, hy, r, start, items, bv, bi, k, own, i):
-    """Offer the points of cell c to the sorted k-best buffer (bv values, bi indices); the
-    query's own point (own[i], already in) is skipped."""
+def _scan_cell(c, px, py, hs, start, items, bv, bi, k, own, i):
+    """Offer the points of cell c (hs (m, 3) [x, y, r] in cell order) to the sorted k-best
+    buffer (bv values, bi indices); the query's own point (own[i], already in) is skipped."""
     skip = own[i] if own.shape[0] else -1
     for t in range(start[c], start[c + 1]):
+        dx = hs[t, 0] - px
+        dy = hs[t, 1] - py
+        val = dx * dx + dy * dy - hs[t, 2]
         j = items[t]
-        if j == skip:
-            continue
-        dx = hx[j] - px
-        dy = hy[j] - py
-        val = dx * dx + dy * dy - r[j]
-        if val < bv[k - 1]:
+        if val < bv[k - 1] and j != skip:
             s = k - 1
             while s > 0 and bv[s - 1] > val:
                 bv[s] = bv[s - 1]
