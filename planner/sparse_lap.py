@@ -405,21 +405,33 @@ def _grid_build(qx, qy, hx, hy, r):
     sr = np.zeros(total)
     srx = np.zeros(total)
     sry = np.zeros(total)
-    for j in range(m):
-        c = cell[j]
-        cx = c % g
-        cy = c // g
-        for lv in range(levels + 1):
-            t = off[lv] + (cy >> lv) * (g >> lv) + (cx >> lv)
-            s0[t] += 1.0
-            sx[t] += hx[j]
-            sy[t] += hy[j]
-            sxx[t] += hx[j] * hx[j]
-            sxy[t] += hx[j] * hy[j]
-            syy[t] += hy[j] * hy[j]
-            sr[t] += r[j]
-            srx[t] += r[j] * hx[j]
-            sry[t] += r[j] * hy[j]
+    for j in range(m):  # the cells (level 0) from their points ...
+        t = cell[j]
+        s0[t] += 1.0
+        sx[t] += hx[j]
+        sy[t] += hy[j]
+        sxx[t] += hx[j] * hx[j]
+        sxy[t] += hx[j] * hy[j]
+        syy[t] += hy[j] * hy[j]
+        sr[t] += r[j]
+        srx[t] += r[j] * hx[j]
+        sry[t] += r[j] * hy[j]
+    for lv in range(1, levels + 1):  # ... every other node from its four children
+        side = g >> lv
+        for iy in range(side):
+            for ix in range(side):
+                t = off[lv] + iy * side + ix
+                for ch in range(4):
+                    u = off[lv - 1] + (2 * iy + (ch >> 1)) * (2 * side) + 2 * ix + (ch & 1)
+                    s0[t] += s0[u]
+                    sx[t] += sx[u]
+                    sy[t] += sy[u]
+                    sxx[t] += sxx[u]
+                    sxy[t] += sxy[u]
+                    syy[t] += syy[u]
+                    sr[t] += sr[u]
+                    srx[t] += srx[u]
+                    sry[t] += sry[u]
     alpha = np.zeros(total)
     ax = np.zeros(total)
     ay = np.zeros(total)
@@ -764,6 +776,10 @@ def augment_all(px, py, gx, gy, x, y, v, adj, deg):
             continue
         ntouch = 0
         size = 0
+        # the least label of a free goal so far: a goal labelled above it can never be popped
+        # before the search ends (labels only fall), so it is not pushed (the pops, and so the
+        # path and the prices, are the same; the heap stays small)
+        reach = np.inf
         for t in range(deg[f]):
             l = adj[f, t]
             h = _c(px, py, gx, gy, f, l) - v[l]
@@ -774,7 +790,10 @@ def augment_all(px, py, gx, gy, x, y, v, adj, deg):
                     ntouch += 1
                 d[l] = h
                 pred[l] = f
-                size = _heap_push(keys, vals, size, h, l)
+                if y[l] < 0 and h < reach:
+                    reach = h
+                if h <= reach:
+                    size = _heap_push(keys, vals, size, h, l)
         end = -1
         dmin = 0.0
         while size > 0:
@@ -801,7 +820,9 @@ def augment_all(px, py, gx, gy, x, y, v, adj, deg):
                         ntouch += 1
                     d[l] = h
                     pred[l] = i
-                    if size < cap:
+                    if y[l] < 0 and h < reach:
+                        reach = h
+                    if h <= reach and size < cap:
                         size = _heap_push(keys, vals, size, h, l)
         if end >= 0:
             # the goals scanned move their prices so that the path's edges become tight
