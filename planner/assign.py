@@ -89,6 +89,14 @@ _PRICE_EXTRAPOLATION = 0.9
 # matter of speed: a freed robot is re-inserted by an augmenting path)
 _CYCLE_WALK = 24
 _RESCANS = 2
+# The next warm start does not take the certified prices as they are (a vertex of the dual
+# polytope: most robots are tight against a second goal, so the smallest move breaks them) but
+# moves every price to the middle of the range where its goal graph's reduced costs stay >= 0,
+# this many Gauss-Seidel passes (_centred_prices). Bench crowd, n = 10,000, per warm tick
+# (median; scripts/centre_passes.py): passes 0 / 2 / 4 / 8: robots freed 652 / 271 / 178 / 171,
+# augmenting-path scans 22,600 / 14,800 / 10,200 / 9,100, repricing scans 14,900 / 10,900 /
+# 10,400 / 9,800, solve CPU 38.2 / 34.5 / 34.0 / 38.6 ms.
+_CENTRE_PASSES = 4
 
 
 def assign_goals(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -181,6 +189,7 @@ class WarmAssignment:
         self._v: np.ndarray | None = None  # (n,) float64 price per goal, m^2
         self._nbr: np.ndarray | None = None  # (n, K) int64 each goal's nearest other goals
         self._drift: np.ndarray | None = None  # (n,) last warm tick's price change, m^2
+        self._start: np.ndarray | None = None  # (n,) the next warm start's prices, m^2
         self.stats: SolveStats | None = None
 
     @property
@@ -191,7 +200,7 @@ class WarmAssignment:
 
     def reset(self) -> None:
         """Forget the previous solution: the next solve is cold."""
-        self._goals = self._x = self._v = self._nbr = self._drift = None
+        self._goals = self._x = self._v = self._nbr = self._drift = self._start = None
 
     def solve(self, positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """(n,) int64 goal index per robot, a permutation of 0..n-1 minimising the sum of
@@ -219,7 +228,7 @@ class WarmAssignment:
             assert self._x is not None and self._v is not None and self._nbr is not None
             prev = self._x
             x, v0 = prev.copy(), self._v.copy()
-            v = v0.copy()
+            v = v0.copy() if self._start is None else self._start.copy()
             if self._drift is not None and self._drift.shape == v.shape:
                 v += _PRICE_EXTRAPOLATION * self._drift
             y = np.empty(n, np.int64)
@@ -251,6 +260,7 @@ class WarmAssignment:
             self._goals = g.copy()
             self._x = x
             self._v = v
+            self._start = _centred_prices(px, py, gx, gy, y, v, self._nbr, _CENTRE_PASSES)
         self.stats = SolveStats(
             not warm,
             int(reprice),
@@ -517,6 +527,36 @@ def _sparse_reprice(px, py, gx, gy, x, y, v, nbr):
     for j in range(n):
         v[j] += d[j]
     return scans
+
+
+@numba.njit(cache=True)
+def _centred_prices(px, py, gx, gy, y, v, nbr, passes):
+    """(n,) start prices for the next warm solve, m^2: v (n,) moved, ``passes`` Gauss-Seidel
+    sweeps over the goals, to the middle of the range in which goal j's price keeps its
+    holder y_j from preferring a goal of nbr[j] (its price may fall by ``down`` at most) and
+    the holders of nbr[j] from preferring j (it may rise by ``up``): v_j += (up - down) / 2.
+    A robust start, not a certified one (any prices are a valid start: the repricing and the
+    certificate restore exactness)."""
+    n = gx.shape[0]
+    k_nb = nbr.shape[1]
+    out = v.copy()
+    if k_nb == 0:
+        return out
+    for _ in range(passes):
+        for j in range(n):
+            k = y[j]
+            own = _c(px, py, gx, gy, k, j) - out[j]
+            down = np.inf
+            up = np.inf
+            for t in range(k_nb):
+                l = nbr[j, t]
+                down = min(down, _c(px, py, gx, gy, k, l) - out[l] - own)
+                i = y[l]
+                up = min(
+                    up, _c(px, py, gx, gy, i, j) - out[j] - (_c(px, py, gx, gy, i, l) - out[l])
+                )
+            out[j] += 0.5 * (max(up, 0.0) - max(down, 0.0))
+    return out
 
 
 @numba.njit(cache=True)

@@ -1,16 +1,14 @@
 """The planner bench's moving crowd (swarmstage.bench.planner.planner_step_crowd) with the old
-assignment (planner/assign.py of main e05d11e, loaded from git) and the new one, one after the
-other in one process, with RVO2 beside each. Usage:
-python scripts/crowd_old_new.py 1000 3000 [--ticks 40] [--new-only] [--old-only] [--json F]"""
+assignment (planner/assign.py and planner/sparse_lap.py of a git revision, default main
+e05d11e, loaded from git by scripts/revision_solver.py) and the new one (the working tree's),
+one after the other in one process, with RVO2 beside each. Usage:
+python scripts/crowd_old_new.py 1000 3000 [--ticks 40] [--old REV] [--new-only] [--old-only]
+[--json F]"""
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
-import subprocess
-import sys
-import tempfile
 from pathlib import Path
 
 from swarmstage.bench.planner import planner_step_crowd
@@ -19,18 +17,12 @@ from swarmstage.config import load_robot_type
 OLD = "e05d11e"
 
 
-def old_solver():
-    src = subprocess.run(
-        ["git", "show", f"{OLD}:planner/assign.py"], capture_output=True, text=True, check=True
-    ).stdout
-    path = Path(tempfile.mkdtemp()) / "assign_old.py"
-    path.write_text(src)
-    spec = importlib.util.spec_from_file_location("assign_old", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["assign_old"] = module
-    spec.loader.exec_module(module)
-    _compile(module.WarmAssignment)
-    return module.WarmAssignment
+def old_solver(rev: str = OLD):
+    from revision_solver import solver_at
+
+    solver = solver_at(rev)
+    _compile(solver)
+    return solver
 
 
 def _compile(solver) -> None:
@@ -65,13 +57,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("sizes", type=int, nargs="+")
     ap.add_argument("--ticks", type=int, default=40)
+    ap.add_argument("--old", default=OLD, help="git revision of the old assignment")
     ap.add_argument("--new-only", action="store_true")
     ap.add_argument("--old-only", action="store_true")
     ap.add_argument("--json")
     args = ap.parse_args()
     robot = load_robot_type("epuck")
     out: dict = {}
-    old = None if args.new_only else old_solver()
+    old = None if args.new_only else old_solver(args.old)
     from planner.assign import WarmAssignment
 
     _compile(WarmAssignment)

@@ -41,7 +41,10 @@ def solver_at(rev: str):
     tag = "".join(ch for ch in rev if ch.isalnum())
     folder = Path(tempfile.mkdtemp(prefix=f"assign_{tag}_"))
     lap = f"sparse_lap_{tag}"
-    _load(lap, show("planner/sparse_lap.py"), folder)
+    try:
+        _load(lap, show("planner/sparse_lap.py"), folder)
+    except subprocess.CalledProcessError:
+        pass  # a revision before planner/sparse_lap.py: its assign.py does not import it
     src = show("planner/assign.py")
     src = src.replace("from planner import sparse_lap\n", f"import {lap} as sparse_lap\n")
     src = src.replace("from planner.sparse_lap import", f"from {lap} import")

@@ -237,6 +237,7 @@ def test_warm_solver_survives_stale_prices():
     solver = WarmAssignment()
     solver.solve(p, g)
     solver._v = rng.normal(0.0, 3.0, 120)
+    solver._start = rng.normal(0.0, 3.0, 120)  # the prices a warm solve starts from
     solver._x = rng.permutation(120)
     _assert_optimal(p, g, solver.solve(p, g))
     assert not solver.stats.cold and not solver.stats.fallback
