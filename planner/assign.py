@@ -93,10 +93,10 @@ _RESCANS = 2
 # polytope: most robots are tight against a second goal, so the smallest move breaks them) but
 # moves every price to the middle of the range where its goal graph's reduced costs stay >= 0,
 # this many Gauss-Seidel passes (_centred_prices). Bench crowd, n = 10,000, per warm tick
-# (median; scripts/centre_passes.py): passes 0 / 2 / 4 / 8: robots freed 652 / 271 / 178 / 171,
-# augmenting-path scans 22,600 / 14,800 / 10,200 / 9,100, repricing scans 14,900 / 10,900 /
-# 10,400 / 9,800, solve CPU 38.2 / 34.5 / 34.0 / 38.6 ms.
-_CENTRE_PASSES = 4
+# (median; scripts/centre_passes.py 10000 --passes 0 2 3 4, one run): passes 0 / 2 / 3 / 4:
+# robots freed 652 / 271 / 208 / 178, augmenting-path scans 22,600 / 14,500 / 11,100 / 10,400,
+# repricing scans 14,900 / 10,900 / 10,300 / 10,400, solve CPU 43.7 / 36.2 / 34.5 / 35.1 ms.
+_CENTRE_PASSES = 3
 
 
 def assign_goals(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -542,20 +542,22 @@ def _centred_prices(px, py, gx, gy, y, v, nbr, passes):
     out = v.copy()
     if k_nb == 0:
         return out
+    # own[j] = c(y_j, j) - out[j], the holder's reduced value, kept up to date as out moves
+    own = np.empty(n)
+    for j in range(n):
+        own[j] = _c(px, py, gx, gy, y[j], j) - out[j]
     for _ in range(passes):
         for j in range(n):
             k = y[j]
-            own = _c(px, py, gx, gy, k, j) - out[j]
             down = np.inf
             up = np.inf
             for t in range(k_nb):
                 l = nbr[j, t]
-                down = min(down, _c(px, py, gx, gy, k, l) - out[l] - own)
-                i = y[l]
-                up = min(
-                    up, _c(px, py, gx, gy, i, j) - out[j] - (_c(px, py, gx, gy, i, l) - out[l])
-                )
-            out[j] += 0.5 * (max(up, 0.0) - max(down, 0.0))
+                down = min(down, _c(px, py, gx, gy, k, l) - out[l] - own[j])
+                up = min(up, _c(px, py, gx, gy, y[l], j) - out[j] - own[l])
+            step = 0.5 * (max(up, 0.0) - max(down, 0.0))
+            out[j] += step
+            own[j] -= step
     return out
 
 

@@ -50,6 +50,13 @@ def summary(row: dict) -> dict:
         "ratio": row.get("planner_step_over_rvo2"),
         "ratio_cpu": row.get("planner_step_over_rvo2_cpu"),
         "optimal": row["every_checked_tick_optimal"],
+        "checks": [
+            {
+                k: c.get(k)
+                for k in ("tick", "dense_certificate_violation_m2", "relative_cost_difference")
+            }
+            for c in row["checked_ticks"]
+        ],
     }
 
 
