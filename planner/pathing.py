@@ -484,6 +484,67 @@ class GoalPaths:
 
 
 # ------------------------------------------------------------------------------------ helpers
+def standing_robot_obstacles(
+    positions: np.ndarray,
+    *,
+    radius: float,
+    eps_max: float,
+    obstacles: Sequence[np.ndarray] = (),
+    quad_segs: int = DEFAULT_QUAD_SEGS,
+    slack: float = 5e-3,
+) -> list[np.ndarray]:
+    """Path obstacles for robots that stand (failed, or lost with their goal dropped).
+
+    NH-ORCA keeps a driving robot's centre 2 (radius + eps_max) from a standing one, and
+    radius + eps_max from a polygon. A v_pref straight through a gap that this closes ends in
+    a local minimum: the two half-planes of the gap's sides leave only velocities that back
+    out (campaign default seed 0 episode 11: a robot stood 54 s between two failed robots
+    0.21 m apart, its goal 0.2 m beyond). The path planner routes round them instead.
+
+    positions: (k, 2) m, the standing robots. radius, eps_max: m, the robot's (Table I).
+    obstacles: the static polygons ((j, 2) m each), to close the gaps between them and a
+    standing robot. Returns (16, 2) polygons and 2-point walls, m, for :meth:`Paths.build`
+    with clearance radius + eps_max:
+
+    - each robot a regular 16-gon whose inflation reaches 2 (radius + eps_max) - 3 mm at
+      most, so that a goal kept min_goal_spacing = 2 (radius + eps_max) from it (the goal
+      generator's rule) is never inside (it would then be replaced by an exit point the robot
+      could never converge from); the path is up to ~4 mm optimistic there, NH-ORCA's
+      constraint is the hard one;
+    - a wall between the centres of two standing robots closer than 4 (radius + eps_max) +
+      ``slack``, and from a robot's centre to the nearest point of a polygon closer than
+      3 (radius + eps_max) + ``slack``: the gaps NH-ORCA closes are closed for the paths too
+      (the 16-gons alone would leave them open by the optimism above).
+    """
+    pts = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if pts.shape[0] == 0:
+        return []
+    enlarged = radius + eps_max
+    # inflation of the 16-gon's vertices: one chord per 22.5 degree corner, at the buffer
+    # distance Paths.build uses for clearance = enlarged (the circumscribing distance)
+    inflation = enlarged / math.cos(math.pi / (4 * quad_segs))
+    circum = 2.0 * enlarged - 3e-3 - inflation
+    angle = np.arange(16) * (2 * math.pi / 16)
+    ring = circum * np.column_stack([np.cos(angle), np.sin(angle)])
+    out: list[np.ndarray] = [p + ring for p in pts]
+    if pts.shape[0] > 1:
+        i, j = np.triu_indices(pts.shape[0], k=1)
+        gap = np.hypot(*(pts[i] - pts[j]).T)
+        near = (gap < 4.0 * enlarged + slack) & (gap > 1e-6)
+        out += [np.vstack([pts[a], pts[b]]) for a, b in zip(i[near], j[near], strict=True)]
+    if len(obstacles):
+        shapes = [LineString(o) if len(o) == 2 else Polygon(o) for o in map(np.asarray, obstacles)]
+        for p in pts:
+            point = shapely.Point(p)
+            for geom in shapes:
+                if shapely.distance(point, geom) < 3.0 * enlarged + slack:
+                    near_point = np.asarray(shapely.shortest_line(point, geom).coords)[-1]
+                    if np.hypot(*(near_point - p)) > 1e-9:
+                        out.append(np.vstack([p, near_point]))
+    return out
+
+
 def _circumscribing_distance(shapes: np.ndarray, clearance: float, quad_segs: int) -> float:
     """The buffer distance whose round-join polygons keep every boundary point >= clearance
     from their obstacle. GEOS places fillet vertices on the circle and the chords' angles do

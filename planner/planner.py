@@ -27,11 +27,15 @@ from planner.failures import FailureDetector
 from planner.goals import CapacityError, Goals, generate_goals
 from planner.nhorca import nh_orca, warm_up
 from planner.obstacles import MovingObstacles, ObstacleSet, as_obstacle_set
-from planner.pathing import GoalPaths, Paths
+from planner.pathing import GoalPaths, Paths, standing_robot_obstacles
 from planner.patterns import Pattern
 from planner.robot import RobotType
 from planner.showrun import CONVERGED_DISTANCE
 from planner.yielding import MakeWay
+
+# m: a standing robot that moved this far (its tracked pose, a lost robot's coast) gets its
+# paths rebuilt; below it the paths of the last build stand (they are 3-4 mm optimistic anyway)
+STANDING_MOVED = 5e-3
 
 # (goals at rest, stamp s) -> (positions (m, 2) m, velocities (m, 2) m/s) or None
 GoalMotion = Callable[[Goals, float], "tuple[np.ndarray, np.ndarray] | None"]
@@ -128,6 +132,7 @@ class Planner:
         self._arena_half = arena_half
         self._paths = _paths_for(self.obstacles, robot, arena_half)
         self._goal_paths: tuple[Goals, GoalPaths] | None = None  # the table of self.goals
+        self._standing_at = np.zeros((0, 2))  # (k, 2) m: standing robots self._paths holds
         self._known = np.zeros(0, bool)  # (n,) robots with a pose this tick
 
     # ----------------------------------------------------------------------------- control
@@ -148,6 +153,7 @@ class Planner:
         self.obstacles = as_obstacle_set(obstacles)
         self._paths = _paths_for(self.obstacles, self.robot, self._arena_half)
         self._goal_paths = None
+        self._standing_at = np.zeros((0, 2))
 
     def failed_mask(self, n: int) -> np.ndarray:
         """(n,) bool: robots declared failed now (planner.failures; none without the rule or
@@ -228,6 +234,7 @@ class Planner:
         goal_index = np.full(n, -1, dtype=np.int64)
         leds = np.zeros((n, 3, 3, 3), dtype=np.uint8)
         goal_vel: np.ndarray | None = None
+        moved = None
         if self.patterns and not self.stopped and active.any():
             self._ensure_goals(positions, active, keep_clear)
             assert self.goals is not None
@@ -246,14 +253,22 @@ class Planner:
         self.assignment = goal_index
 
         has_goal = goal_index >= 0
+        if obstacles is None:
+            self._route_round_standing(positions[~active & self._known])
         preferred = np.zeros((n, 2))
         if has_goal.any() and self._paths is not None and obstacles is None:
-            preferred[has_goal] = self._path_table().preferred_velocity(
+            table = self._path_table()
+            preferred[has_goal] = table.preferred_velocity(
                 positions[has_goal],
                 goal_index[has_goal],
                 vp=self.robot.preferred_speed,
                 ka=self.robot.slowdown_distance,
             )
+            if table.goal_inside.any() and moved is None:
+                # a goal inside the inflated obstacles (beside a standing robot, at the mouth
+                # of a gap NH-ORCA closes) is its exit point: the robot is led there, and
+                # arrives, holds and converges there rather than short of the goal
+                goal_pos[has_goal] = table.targets[goal_index[has_goal]]
         elif has_goal.any():
             preferred[has_goal] = preferred_velocity(
                 positions[has_goal],
@@ -341,6 +356,35 @@ class Planner:
         )
 
     # ----------------------------------------------------------------------------- goals
+    def _route_round_standing(self, standing: np.ndarray) -> None:
+        """Paths round the standing robots (failed, or lost with their goal dropped) as well
+        as the static obstacles: positions (k, 2) m. NH-ORCA alone keeps robots off them, but
+        a v_pref straight through a gap they close is a local minimum (planner.pathing.
+        standing_robot_obstacles). Rebuilt when the set changes or one moves by more than
+        STANDING_MOVED (a failed robot's tracked pose jitters by a millimetre or so)."""
+        if self._arena_half is None:
+            return
+        last = self._standing_at
+        if last.shape == standing.shape and (
+            standing.shape[0] == 0 or float(np.max(np.hypot(*(standing - last).T))) < STANDING_MOVED
+        ):
+            return
+        self._standing_at = standing.copy()
+        clearance = self.robot.radius + self.robot.max_tracking_error
+        extra = standing_robot_obstacles(
+            standing,
+            radius=self.robot.radius,
+            eps_max=self.robot.max_tracking_error,
+            obstacles=self.obstacles.polygons,
+        )
+        if extra:
+            self._paths = Paths.build(
+                [*self.obstacles.polygons, *extra], clearance=clearance, arena_half=self._arena_half
+            )
+        else:
+            self._paths = _paths_for(self.obstacles, self.robot, self._arena_half)
+        self._goal_paths = None
+
     def _path_table(self) -> GoalPaths:
         """The shortest-path table of the current goals (built when the goals change)."""
         assert self.goals is not None and self._paths is not None

@@ -106,7 +106,12 @@ class Intruders:
 class ObstacleReferee:
     """Counts robots touching a static obstacle or an intruder (the world's referee for section
     13): ``contacts`` new touching (robot, obstacle) pairs, ``min_clearance`` the smallest gap
-    seen between a robot's disc and an obstacle (m; < 0: overlap), per kind."""
+    seen between a robot's disc and an obstacle (m; < 0: overlap), per kind.
+
+    An intruder does not react, so one that walks into a robot stopped dead (the world's
+    ``alive`` False: a flat battery, a stuck wheel) touches it whatever the planner does: those
+    contacts are counted apart, ``intruder_contacts_dead``, and the intruder figures
+    (``intruder_contacts``, ``min_intruder_clearance``) are of the robots that can move."""
 
     def __init__(self, polygons: Sequence[np.ndarray] = (), intruders: Intruders | None = None):
         geoms = [
@@ -119,18 +124,28 @@ class ObstacleReferee:
         self.intruders = intruders or Intruders()
         self.obstacle_contacts = 0
         self.intruder_contacts = 0
+        self.intruder_contacts_dead = 0
         self.min_obstacle_clearance = np.inf
         self.min_intruder_clearance = np.inf
         self._touching_obstacle: set[tuple[int, int]] = set()
         self._touching_intruder: set[tuple[int, int]] = set()
+        self._touching_dead: set[tuple[int, int]] = set()
 
     @property
     def active(self) -> bool:
         return bool(self.geoms.size or len(self.intruders))
 
-    def check(self, t: float, positions: np.ndarray, radii: np.ndarray) -> None:
-        """One sub-step: positions (n, 2) m, radii (n,) m at time t s."""
+    def check(
+        self,
+        t: float,
+        positions: np.ndarray,
+        radii: np.ndarray,
+        movable: np.ndarray | None = None,
+    ) -> None:
+        """One sub-step: positions (n, 2) m, radii (n,) m at time t s; movable (n,) bool, the
+        robots that can move (None: all)."""
         xy = np.asarray(positions, np.float64).reshape(-1, 2)
+        can = np.ones(xy.shape[0], bool) if movable is None else np.asarray(movable, bool)
         if self.geoms.size:
             pts = shapely.points(xy)
             # distance to a polygon is 0 inside it: a robot inside overlaps by its radius at least
@@ -145,12 +160,18 @@ class ObstacleReferee:
             if idx.size:
                 d = np.linalg.norm(xy[:, None, :] - pos[None, :, :], axis=2)
                 gap = d - radii[:, None] - rad[None, :]
-                self.min_intruder_clearance = min(self.min_intruder_clearance, float(gap.min()))
-                now = {(int(i), int(idx[k])) for i, k in zip(*np.nonzero(gap < 0.0), strict=True)}
+                if can.any():
+                    least = float(gap[can].min())
+                    self.min_intruder_clearance = min(self.min_intruder_clearance, least)
+                touch = {(int(i), int(idx[k])) for i, k in zip(*np.nonzero(gap < 0.0), strict=True)}
             else:
-                now = set()
+                touch = set()
+            now = {p for p in touch if can[p[0]]}
+            dead = touch - now
             self.intruder_contacts += len(now - self._touching_intruder)
+            self.intruder_contacts_dead += len(dead - self._touching_dead)
             self._touching_intruder = now
+            self._touching_dead = dead
 
     def summary(self) -> dict[str, float | int | None]:
         def fin(x: float) -> float | None:
@@ -159,6 +180,7 @@ class ObstacleReferee:
         return {
             "obstacle_contacts": self.obstacle_contacts,
             "intruder_contacts": self.intruder_contacts,
+            "intruder_contacts_dead": self.intruder_contacts_dead,
             "min_obstacle_clearance": fin(self.min_obstacle_clearance),
             "min_intruder_clearance": fin(self.min_intruder_clearance),
         }

@@ -158,7 +158,7 @@ class World:
         self.poses[np.asarray(indices, np.int64)] = poses
         self._check_contacts()
         if self.obstacle_referee is not None:
-            self.obstacle_referee.check(self.time, self.poses[:, :2], self.radii)
+            self.obstacle_referee.check(self.time, self.poses[:, :2], self.radii, self.alive)
 
     # ----------------------------------------------------------------------------- physics
     def advance(self, duration: float) -> None:
@@ -178,7 +178,7 @@ class World:
         if self.obstacle_referee is not None:  # robots against obstacles and intruders
             for k in range(steps):
                 xy = np.column_stack([xs[:, k], ys[:, k]])
-                self.obstacle_referee.check(self.time + dt * (k + 1), xy, self.radii)
+                self.obstacle_referee.check(self.time + dt * (k + 1), xy, self.radii, self.alive)
         self.poses[:, 0] = xs[:, -1]
         self.poses[:, 1] = ys[:, -1]
         self.poses[:, 2] = wrap_angle(theta)
@@ -189,7 +189,7 @@ class World:
         """Let ``referee`` (a simrobots.intruders.ObstacleReferee) count robots touching
         static obstacles and intruders at every sub-step, as contacts between robots are."""
         self.obstacle_referee = referee
-        referee.check(self.time, self.poses[:, :2], self.radii)
+        referee.check(self.time, self.poses[:, :2], self.radii, self.alive)
 
     def _check_contacts_along(self, xs: np.ndarray, ys: np.ndarray, reach: float) -> None:
         """The referee over sub-steps: xs, ys (n, steps) m, the positions after each sub-step;

@@ -223,3 +223,61 @@ def test_the_planner_turns_lost_robots_on_the_spot_only_while_a_step_runs(epuck)
     planner.stop()
     stopped = planner.step(poses, 0.3, active=active, search=search)
     assert stopped.w[1] == 0.0
+
+
+def _drive_past_standing(standing_xy, start_pose, goal_xy, *, ticks=250, arena=True, pattern=None):
+    """One controlled robot, the standing ones inactive, ideal loop (exact unicycle): the
+    closest its disc came to a standing one (m) and its last distance to the goal (m)."""
+    from planner.patterns import disk
+    from swarmstage.bench.avoidance import unicycle
+    from swarmstage.config import load_robot_type
+
+    robot = load_robot_type("epuck")
+    planner = Planner(robot, seed=0, arena_half=(0.75, 0.75) if arena else None)
+    planner.set_patterns([pattern or disk(tuple(goal_xy), 0.06, (255, 0, 0))])
+    poses = np.vstack([np.asarray(start_pose, float), np.column_stack([standing_xy, [0, 0]])])
+    active = np.zeros(len(poses), bool)
+    active[0] = True
+    closest = np.inf
+    for tick in range(ticks):
+        cmds = planner.step(poses, 0.1 * tick, active=active)
+        poses = unicycle(poses, cmds.v, cmds.w, robot.control_period)
+        gap = np.hypot(*(poses[1:, :2] - poses[0, :2]).T) - robot.diameter
+        closest = min(closest, float(gap.min()))
+    return closest, float(np.hypot(*(poses[0, :2] - planner.goal_positions[0])))
+
+
+def test_a_robot_between_two_standing_robots_goes_round_them():
+    # Campaign default seed 0 episode 11: a robot stood 27 s between two failed robots 0.21 m
+    # apart (the gap NH-ORCA closes: 2 (r + eps_max) = 0.22 m), its goal 0.2 m beyond. Its
+    # v_pref straight through the gap left only velocities that back out: v = 0, a local
+    # minimum. The paths go round the standing robots now.
+    standing = np.array([[0.084, -0.25], [0.218, -0.087]])
+    start = (0.178, -0.193, 1.532)
+    goal = (-0.03, -0.175)
+    closest, left = _drive_past_standing(standing, start, goal)
+    assert closest > 0.0  # never touched
+    assert left < 0.01  # arrived (CONVERGED_DISTANCE)
+    # the same scene without paths (no arena given: eq. 5's straight line) stays stuck
+    closest, left = _drive_past_standing(standing, start, goal, arena=False)
+    assert closest > 0.0 and left > 0.15
+
+
+def test_standing_robot_paths_close_the_gaps_nh_orca_closes_and_no_more():
+    from planner.pathing import Paths, standing_robot_obstacles
+
+    r, eps = 0.045, 0.01  # e-puck: NH-ORCA keeps centres 2 (r + eps) = 0.11 m apart
+    # closed up to 0.22 m + the 5 mm slack (a gap of 1 mm to spare is no way through)
+    for gap, closed in ((0.21, True), (0.224, True), (0.23, False), (0.25, False)):
+        standing = np.array([[0.0, 0.0], [gap, 0.0]])
+        paths = Paths.build(
+            standing_robot_obstacles(standing, radius=r, eps_max=eps),
+            clearance=r + eps,
+            arena_half=(0.75, 0.75),
+        )
+        through = paths.visible(np.array([[gap / 2, -0.3]]), np.array([[gap / 2, 0.3]]))[0]
+        assert through != closed, gap
+        # a goal min_goal_spacing (0.11 m) from a standing robot, away from the gap, is free:
+        # robots are led to it, not to an exit point short of it
+        assert not paths.inside(np.array([[-0.11, 0.0], [0.0, 0.11], [0.0, -0.11]])).any()
+        assert paths.inside(np.array([[-0.105, 0.0]]))[0]  # 4-5 mm optimistic, no more

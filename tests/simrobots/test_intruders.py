@@ -130,3 +130,22 @@ def test_simulator_publishes_intruders_on_the_obstacles_key():
     np.testing.assert_allclose(msg.positions, [[-0.4, 0.0]], atol=1e-6)
     np.testing.assert_allclose(msg.velocities, [[0.1, 0.0]], atol=1e-6)
     np.testing.assert_allclose(msg.radii, [0.1], atol=1e-6)
+
+
+def test_an_intruder_walking_into_a_dead_robot_is_counted_apart(epuck):
+    # An intruder does not react: walking into a robot stopped dead it touches it whatever the
+    # planner does (campaign default seed 0 episode 6 failed on that alone). Those contacts are
+    # counted apart; the intruder figures are of the robots that can move.
+    crossing = Intruders([Intruder(0.0, 2.0, (-0.2, -0.5), (-0.2, 0.5), 0.05)])
+    world = World(epuck, np.array([[0.3, 0.0, 0.0], [-0.2, 0.0, 0.0]]))
+    world.fail([1])
+    ref = ObstacleReferee([], crossing)
+    world.watch_obstacles(ref)
+    world.set_command(np.zeros(2), np.zeros(2))
+    world.advance(2.0)
+    assert ref.intruder_contacts == 0
+    assert ref.intruder_contacts_dead == 1
+    # robot 0, 0.5 m east of the intruder's line, is the one the clearance is of
+    assert ref.min_intruder_clearance == pytest.approx(0.5 - 0.045 - 0.05, abs=1e-9)
+    summary = ref.summary()
+    assert summary["intruder_contacts"] == 0 and summary["intruder_contacts_dead"] == 1
