@@ -75,6 +75,7 @@ class HotSpots:
         self._raster_size = (0, 0)
         self._zones()
         self._merged_c, self._merged_r = self._zone_c, self._zone_r
+        self._pulled = np.zeros((0, 2))  # (q, 2) m: spots' own blobs pulled off them (match)
         self._own_spots = np.zeros(0, dtype=bool)  # per learned spot: its blob seen (match)
 
     @property
@@ -173,6 +174,7 @@ class HotSpots:
         c, r = self._zone_c, self._zone_r
         self._merged_c, self._merged_r = c, r  # no blob: every spot may hide a merged LED
         self._own_spots = np.zeros(c.shape[0], dtype=bool)
+        self._pulled = np.zeros((0, 2))
         if c.shape[0] == 0:
             return hot
         if m == 0:
@@ -188,6 +190,7 @@ class HotSpots:
         self._own_spots = own
         merged = ~own | (d > self.cfg.clean)
         self._merged_c, self._merged_r = c[merged], r[merged]
+        self._pulled = pts[j[own & (d > self.cfg.clean)]]
         return hot
 
     def masked(self, places: np.ndarray) -> np.ndarray:
@@ -195,17 +198,30 @@ class HotSpots:
         this frame: inside the zone of a learned spot whose own blob is missing or pulled off
         it (:meth:`match`, called first for the frame): an LED there merged with the
         reflection. A zone whose reflection sits clean on its spot hides nothing: a C LED
-        missing beside it is off."""
+        missing beside it is off.
+
+        Also a place within ``led_margin`` of a spot's own blob that is pulled off it, inside
+        the zone or not: an LED brighter than the reflection pulls the merged blob most of the
+        way to itself. Paper show seed 8: a robot's C 14 mm from a glare spot, outside its
+        zone; lit, it merged into a blob 3.6 mm from C's place, taken as the spot's own (hot,
+        so not C), and C read as off contradicted the robot's code: suspect for good, its goal
+        dropped, 10 s without it."""
         out = self.in_zone(places)
+        pulled = getattr(self, "_pulled", np.zeros((0, 2)))
+        if pulled.shape[0] and places.shape[0]:
+            near = np.linalg.norm(places[:, None, :] - pulled[None], axis=2)
+            by_pull = (near <= self.cfg.led_margin).any(axis=1)
+        else:
+            by_pull = np.zeros(places.shape[0], dtype=bool)
         if not out.any():
-            return out
+            return by_pull
         c, r = self._merged_c, self._merged_r
         if c.shape[0] == 0:
-            return np.zeros(places.shape[0], dtype=bool)
+            return by_pull
         sel = np.flatnonzero(out)
         d = np.linalg.norm(places[sel, None, :] - c[None], axis=2)
         out[sel] = (d <= r[None]).any(axis=1)
-        return out
+        return out | by_pull
 
     def update(
         self,

@@ -232,6 +232,30 @@ def test_no_hot_spot_is_learned_on_a_robot_led(run):
     assert np.linalg.norm(spots - truth[0], axis=1).min() < 0.003
 
 
+def test_an_led_pulling_a_reflection_to_itself_outside_the_zone_is_unknown():
+    """Paper show seed 8 (full loop, realistic camera): a robot's C stood 14 mm from a glare
+    spot whose zone reached ~11 mm. Lit, C merged with it into one blob 3.6 mm from C's place
+    (C much the brighter): the spot's own blob (hot, so never C), and C's place outside the
+    zone read as off: a contradiction of the robot's code, suspect for good, its goal dropped.
+    A place within led_margin of a spot's own blob pulled off it is unknown now."""
+    hs = HotSpots()
+    spot = np.array([-0.072, -0.402])
+    glare = np.array([[1e-6, 1e-6, 0.0]])  # 1 mm sigma: the zone reaches 3 x 1 + 8 = 11 mm
+    for k in range(70):
+        hs.update(k / FPS, spot[None], np.ones(1, bool), np.zeros(1, bool), glare)
+    c_place = spot + [0.0143, 0.0]
+    assert not hs.in_zone(c_place[None])[0]
+    merged = c_place - [0.0036, 0.0]  # 10.7 mm off the spot, inside the zone
+    assert hs.match(merged[None]).tolist() == [True]
+    assert hs.masked(c_place[None]).tolist() == [True]
+    # C off: the reflection alone on its spot, C's place readable (off)
+    assert hs.match(spot[None]).tolist() == [True]
+    assert hs.masked(c_place[None]).tolist() == [False]
+    # a place far from the pulled blob stays readable
+    hs.match(merged[None])
+    assert hs.masked(np.array([spot + [0.0, 0.03]])).tolist() == [False]
+
+
 def test_a_light_beside_a_reflection_is_not_the_reflection():
     """HotSpots.match: per learned spot only the blob nearest to it is hot; another blob in
     its zone (a robot's LED 10 mm from a glare patch whose zone reaches 20 mm) is not. C is
