@@ -65,6 +65,8 @@ log = logging.getLogger(__name__)
 EXPLAINED_WITHIN = 2.0 / 3.0  # of the robot's diameter (0.06 m for the e-puck, as the
 # tracker's unidentified memory): a robot detected this close to a remembered anonymous disk
 # stands where that disk was, so the disk was that robot, or it is gone
+REMEMBERED_CLEAR_AFTER = 2.0  # s: a disk remembered this long keeps goals clear of it (below:
+# a robot gone for a frame or two, soon detected again; goals are not pushed about for it)
 
 
 class PlannerNode:
@@ -162,6 +164,7 @@ class PlannerNode:
         # capture, the simulator's intruders): each source's own newest message is used
         # (k, 2) m: anonymous disks no longer in the tracker's newest message, not explained
         self.remembered = np.zeros((0, 2))
+        self.remembered_since = np.zeros(0)  # (k,) s: the stamp each disk was last published
         self.remembered_max = 0  # the most disks remembered at once
         self.remembered_ticks = 0  # ticks that avoided at least one remembered disk
         self.obstacle_ticks = 0  # ticks that avoided at least one obstacle disk
@@ -170,6 +173,7 @@ class PlannerNode:
         self.last_stamp = 0.0
         self.first_stamp: float | None = None
         self.tick = 0
+        self.last_commands: Commands | None = None
         self.tick_ms = 0.0
         self.ticks = 0
         self.unknown_ids = 0  # pose rows for ids outside the fleet
@@ -248,11 +252,14 @@ class PlannerNode:
             old = self.obstacles
             if old is not None and len(old):
                 self.remembered = np.vstack([self.remembered, old.positions])
+                self.remembered_since = np.concatenate(
+                    [self.remembered_since, np.full(len(old), float(old.stamp))]
+                )
                 # this frame's poses may have come first (zenoh orders keys on their own):
                 # a robot detected in them explains its disk of the frame before
                 self._explain(self.poses[self.locked & self.valid & (self.age == 0.0), :2])
             # a new detection within a robot radius replaces a remembered disk
-            self.remembered = _away(self.remembered, msg.positions, self.robot.radius)
+            self._forget(msg.positions, self.robot.radius)
             self.remembered_max = max(self.remembered_max, self.remembered.shape[0])
             self.obstacles = msg
 
@@ -261,7 +268,21 @@ class PlannerNode:
         now at ``detected`` (k, 2) m."""
         if self.remembered.shape[0] and detected.shape[0]:
             within = EXPLAINED_WITHIN * 2.0 * self.robot.radius
-            self.remembered = _away(self.remembered, detected, within)
+            self._forget(detected, within)
+
+    def _forget(self, others: np.ndarray, within: float) -> None:
+        """Forget the remembered disks within ``within`` m of any of ``others`` (j, 2) m."""
+        keep = _far_from(self.remembered, others, within)
+        self.remembered = self.remembered[keep]
+        self.remembered_since = self.remembered_since[keep]
+
+    def remembered_clear(self, stamp: float) -> np.ndarray:
+        """(k, 2) m: the disks remembered for REMEMBERED_CLEAR_AFTER s or more at ``stamp``
+        (s): goals keep min_goal_spacing from them. Campaign default seed 0 episode 50: an
+        anonymous disk the tracker published once beside a reflection, never explained, sat
+        47 mm from a goal: its robot spun 25 s short of it, the step stuck."""
+        old = stamp - self.remembered_since >= REMEMBERED_CLEAR_AFTER
+        return self.remembered[old]
 
     def on_external(self, msg: ObstaclesMsg) -> None:
         if self.external is None or msg.stamp >= self.external.stamp:
@@ -418,13 +439,18 @@ class PlannerNode:
         # a lost robot stands somewhere on its coast path: goals made now keep clear of all of
         # it, not only of its coasted pose (docs/architecture.md section 13)
         lost_path = self.coast_paths(fresh, among=~active)
+        ghosts = self.remembered_clear(stamp)  # less any on a fresh robot (that robot itself)
+        clear = [ghosts[_far_from(ghosts, self.poses[fresh, :2], self.robot.radius)]]
+        if lost_path is not None:
+            clear.append(lost_path[0])
+        keep_clear = np.vstack(clear)
         cmds = self.planner.step(
             self.poses,
             stamp,
             active=active,
             fresh=fresh,
             moving=moving,
-            keep_clear=None if lost_path is None else lost_path[0],
+            keep_clear=keep_clear if keep_clear.shape[0] else None,
             goal_motion=self.runner.goal_motion,
             # lost robots turn on the spot now and then to be seen again, but only while poses
             # come in and others are seen: a dead camera (pose_timeout) or a tracker that
@@ -449,6 +475,7 @@ class PlannerNode:
             self._apply(change, tick)
         self.tick_ms = (time.perf_counter() - t0) * 1e3
         self.ticks += 1
+        self.last_commands = cmds  # the tick's output, for diagnosis (scripts/)
         return cmds
 
     def _warn_late(self, stamp: float) -> None:
@@ -591,13 +618,13 @@ class PlannerNode:
         )
 
 
-def _away(points: np.ndarray, others: np.ndarray, within: float) -> np.ndarray:
-    """The rows of ``points`` (k, 2) m farther than ``within`` m from every row of ``others``
-    (j, 2)."""
+def _far_from(points: np.ndarray, others: np.ndarray, within: float) -> np.ndarray:
+    """(k,) bool: the rows of ``points`` (k, 2) m farther than ``within`` m from every row of
+    ``others`` (j, 2)."""
     if points.shape[0] == 0 or others.shape[0] == 0:
-        return points
+        return np.ones(points.shape[0], bool)
     d = np.linalg.norm(points[:, None, :] - others[None, :, :], axis=2)
-    return points[d.min(axis=1) > within]
+    return d.min(axis=1) > within
 
 
 def pattern_outline(pattern) -> PatternOutline:

@@ -402,3 +402,36 @@ def test_poses_late_past_stale_after_hold_every_robot_and_are_said_once_per_10_s
     warned = [r for r in caplog.records if "poses are 0.50 s old at the tick" in r.message]
     assert p.late_ticks == (150 if held else 0)
     assert len(warned) == (2 if held else 0)  # at 0.1 s and 10.1 s
+
+
+def test_goals_keep_clear_of_a_disk_remembered_for_long(node, epuck):
+    """Campaign default seed 0 episode 50: an anonymous disk the tracker published once (beside
+    a reflection, nothing there) was remembered for good 47 mm from a goal: its robot spun
+    25 s short of it and the step was stuck. A disk remembered for REMEMBERED_CLEAR_AFTER
+    (2 s) keeps goals min_goal_spacing from it; the robots converge and never touch it."""
+    from swarmstage.nodes.planner_node import REMEMBERED_CLEAR_AFTER
+
+    from planner.goals import generate_goals
+
+    # the goals the planner makes for this show (seed 1); the ghost 40 mm from the first
+    goals = generate_goals(_show().steps[0].patterns, 4, seed=1, min_spacing=epuck.min_goal_spacing)
+    ghost = goals.positions[0] + [0.04, 0.0]
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False, seed=1)
+    everyone = np.ones(len(IDS), bool)
+    path, commands = _closed_loop(
+        p,
+        START.copy(),
+        150,
+        seen=lambda t: everyone,
+        obstacles=lambda t: ghost if t < 0.35 else np.zeros((0, 2)),
+    )
+    np.testing.assert_allclose(p.remembered, [ghost])  # never explained: still avoided
+    gap = np.linalg.norm(path[:, :, :2] - ghost, axis=2).min()
+    assert gap >= 2 * epuck.radius - 1e-3, gap
+    # from REMEMBERED_CLEAR_AFTER on, no goal is nearer the ghost than min_goal_spacing
+    late = [c for c in commands if c.stamp >= 0.3 + REMEMBERED_CLEAR_AFTER + 0.1]
+    goals = np.vstack([c.goal for c in late])
+    goals = goals[np.isfinite(goals[:, 0])]
+    assert goals.shape[0] > 0
+    assert np.linalg.norm(goals - ghost, axis=1).min() >= epuck.min_goal_spacing - 1e-3
+    assert p.runner.state == "finished"  # the step converged, held and the show ended
