@@ -409,9 +409,8 @@ def test_goals_keep_clear_of_a_disk_remembered_for_long(node, epuck):
     a reflection, nothing there) was remembered for good 47 mm from a goal: its robot spun
     25 s short of it and the step was stuck. A disk remembered for REMEMBERED_CLEAR_AFTER
     (2 s) keeps goals min_goal_spacing from it; the robots converge and never touch it."""
-    from swarmstage.nodes.planner_node import REMEMBERED_CLEAR_AFTER
-
     from planner.goals import generate_goals
+    from swarmstage.nodes.planner_node import REMEMBERED_CLEAR_AFTER
 
     # the goals the planner makes for this show (seed 1); the ghost 40 mm from the first
     goals = generate_goals(_show().steps[0].patterns, 4, seed=1, min_spacing=epuck.min_goal_spacing)
