@@ -498,51 +498,60 @@ def standing_robot_obstacles(
     NH-ORCA keeps a driving robot's centre 2 (radius + eps_max) from a standing one, and
     radius + eps_max from a polygon. A v_pref straight through a gap that this closes ends in
     a local minimum: the two half-planes of the gap's sides leave only velocities that back
-    out (campaign default seed 0 episode 11: a robot stood 54 s between two failed robots
-    0.21 m apart, its goal 0.2 m beyond). The path planner routes round them instead.
+    out (campaign default seed 0 episode 11: a robot stood 27 s between two failed robots
+    0.21 m apart, its goal 0.2 m beyond). A lone standing robot is a convex disc NH-ORCA
+    slides round, so only the robots that close a gap become path obstacles: the paths' cost
+    grows with the cube of their edges (:func:`_views`), and a lost robot moves its disc.
 
     positions: (k, 2) m, the standing robots. radius, eps_max: m, the robot's (Table I).
-    obstacles: the static polygons ((j, 2) m each), to close the gaps between them and a
-    standing robot. Returns (16, 2) polygons and 2-point walls, m, for :meth:`Paths.build`
-    with clearance radius + eps_max:
+    obstacles: the static polygons ((j, 2) m each). A standing robot closes a gap with another
+    whose centre is closer than 4 (radius + eps_max) + ``slack``, or with a polygon closer than
+    3 (radius + eps_max) + ``slack``. Returns, for :meth:`Paths.build` with clearance
+    radius + eps_max:
 
-    - each robot a regular 16-gon whose inflation reaches 2 (radius + eps_max) - 3 mm at
-      most, so that a goal kept min_goal_spacing = 2 (radius + eps_max) from it (the goal
-      generator's rule) is never inside (it would then be replaced by an exit point the robot
-      could never converge from); the path is up to ~4 mm optimistic there, NH-ORCA's
+    - each such robot a regular octagon whose inflation reaches 2 (radius + eps_max) - 3 mm at
+      most (its edges' middles 7 mm less), so that a goal kept min_goal_spacing =
+      2 (radius + eps_max) from it (the goal generator's rule) is never inside (it would then
+      be replaced by an exit point); the path is up to ~10 mm optimistic there, NH-ORCA's
       constraint is the hard one;
-    - a wall between the centres of two standing robots closer than 4 (radius + eps_max) +
-      ``slack``, and from a robot's centre to the nearest point of a polygon closer than
-      3 (radius + eps_max) + ``slack``: the gaps NH-ORCA closes are closed for the paths too
-      (the 16-gons alone would leave them open by the optimism above).
+    - a wall across every such gap (centre to centre, or centre to the polygon's nearest
+      point): the octagons alone would leave it open by the optimism above.
     """
     pts = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if pts.shape[0] == 0:
         return []
     enlarged = radius + eps_max
-    # inflation of the 16-gon's vertices: one chord per 22.5 degree corner, at the buffer
-    # distance Paths.build uses for clearance = enlarged (the circumscribing distance)
-    inflation = enlarged / math.cos(math.pi / (4 * quad_segs))
-    circum = 2.0 * enlarged - 3e-3 - inflation
-    angle = np.arange(16) * (2 * math.pi / 16)
-    ring = circum * np.column_stack([np.cos(angle), np.sin(angle)])
-    out: list[np.ndarray] = [p + ring for p in pts]
+    walls: list[np.ndarray] = []
+    closing = np.zeros(pts.shape[0], dtype=bool)
     if pts.shape[0] > 1:
         i, j = np.triu_indices(pts.shape[0], k=1)
         gap = np.hypot(*(pts[i] - pts[j]).T)
         near = (gap < 4.0 * enlarged + slack) & (gap > 1e-6)
-        out += [np.vstack([pts[a], pts[b]]) for a, b in zip(i[near], j[near], strict=True)]
+        walls += [np.vstack([pts[a], pts[b]]) for a, b in zip(i[near], j[near], strict=True)]
+        closing[i[near]] = closing[j[near]] = True
     if len(obstacles):
-        shapes = [LineString(o) if len(o) == 2 else Polygon(o) for o in map(np.asarray, obstacles)]
-        for p in pts:
-            point = shapely.Point(p)
-            for geom in shapes:
-                if shapely.distance(point, geom) < 3.0 * enlarged + slack:
-                    near_point = np.asarray(shapely.shortest_line(point, geom).coords)[-1]
-                    if np.hypot(*(near_point - p)) > 1e-9:
-                        out.append(np.vstack([p, near_point]))
-    return out
+        shapes = np.array(
+            [LineString(o) if len(o) == 2 else Polygon(o) for o in map(np.asarray, obstacles)],
+            dtype=object,
+        )
+        points = shapely.points(pts)
+        d = shapely.distance(points[:, None], shapes[None, :])  # (k, j)
+        for a, b in zip(*np.nonzero(d < 3.0 * enlarged + slack), strict=True):
+            near_point = np.asarray(shapely.shortest_line(points[a], shapes[b]).coords)[-1]
+            if np.hypot(*(near_point - pts[a])) > 1e-9:
+                walls.append(np.vstack([pts[a], near_point]))
+                closing[a] = True
+    # the octagon's corners are inflated by one chord each, at the buffer distance Paths.build
+    # uses for clearance = enlarged (the circumscribing distance); its farthest points lie
+    # sqrt(R^2 + d^2 + 2 R d cos(22.5 deg)) from the centre
+    d = enlarged / math.cos(math.pi / (4 * quad_segs))
+    reach = 2.0 * enlarged - 3e-3
+    c = math.cos(math.pi / 8)
+    circum = -d * c + math.sqrt(d * d * c * c - (d * d - reach * reach))
+    angle = np.arange(8) * (2 * math.pi / 8)
+    ring = circum * np.column_stack([np.cos(angle), np.sin(angle)])
+    return [p + ring for p in pts[closing]] + walls
 
 
 def _circumscribing_distance(shapes: np.ndarray, clearance: float, quad_segs: int) -> float:

@@ -36,6 +36,10 @@ from planner.yielding import MakeWay
 # m: a standing robot that moved this far (its tracked pose, a lost robot's coast) gets its
 # paths rebuilt; below it the paths of the last build stand (they are 3-4 mm optimistic anyway)
 STANDING_MOVED = 5e-3
+# the most standing robots the paths go round: their cost grows with the cube of the edges (16
+# per robot), and a camera that drops out at 1000 robots stands them all at once; beyond it
+# NH-ORCA alone keeps robots off them, as before the paths knew of them
+STANDING_PATHS_MAX = 24
 
 # (goals at rest, stamp s) -> (positions (m, 2) m, velocities (m, 2) m/s) or None
 GoalMotion = Callable[[Goals, float], "tuple[np.ndarray, np.ndarray] | None"]
@@ -364,6 +368,8 @@ class Planner:
         STANDING_MOVED (a failed robot's tracked pose jitters by a millimetre or so)."""
         if self._arena_half is None:
             return
+        if standing.shape[0] > STANDING_PATHS_MAX:
+            standing = np.zeros((0, 2))
         last = self._standing_at
         if last.shape == standing.shape and (
             standing.shape[0] == 0 or float(np.max(np.hypot(*(standing - last).T))) < STANDING_MOVED

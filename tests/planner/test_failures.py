@@ -270,14 +270,21 @@ def test_standing_robot_paths_close_the_gaps_nh_orca_closes_and_no_more():
     # closed up to 0.22 m + the 5 mm slack (a gap of 1 mm to spare is no way through)
     for gap, closed in ((0.21, True), (0.224, True), (0.23, False), (0.25, False)):
         standing = np.array([[0.0, 0.0], [gap, 0.0]])
-        paths = Paths.build(
-            standing_robot_obstacles(standing, radius=r, eps_max=eps),
-            clearance=r + eps,
-            arena_half=(0.75, 0.75),
-        )
-        through = paths.visible(np.array([[gap / 2, -0.3]]), np.array([[gap / 2, 0.3]]))[0]
-        assert through != closed, gap
+        obstacles = standing_robot_obstacles(standing, radius=r, eps_max=eps)
+        if not closed:  # two lone convex discs: NH-ORCA slides round them, no paths needed
+            assert obstacles == []
+            continue
+        paths = Paths.build(obstacles, clearance=r + eps, arena_half=(0.75, 0.75))
+        assert not paths.visible(np.array([[gap / 2, -0.3]]), np.array([[gap / 2, 0.3]]))[0]
         # a goal min_goal_spacing (0.11 m) from a standing robot, away from the gap, is free:
         # robots are led to it, not to an exit point short of it
         assert not paths.inside(np.array([[-0.11, 0.0], [0.0, 0.11], [0.0, -0.11]])).any()
-        assert paths.inside(np.array([[-0.105, 0.0]]))[0]  # 4-5 mm optimistic, no more
+        assert paths.inside(np.array([[-0.104, 0.0]]))[0]  # 3-6 mm optimistic, no more
+    # a standing robot beside a wall 0.15 m away closes that gap too (3 (r + eps) = 0.165 m)
+    wall = [np.array([[0.15, -0.5], [0.15, 0.5]])]
+    obstacles = standing_robot_obstacles(
+        np.array([[0.0, 0.0]]), radius=r, eps_max=eps, obstacles=wall
+    )
+    assert [o.shape for o in obstacles] == [(8, 2), (2, 2)]
+    paths = Paths.build(wall + obstacles, clearance=r + eps, arena_half=(0.75, 0.75))
+    assert not paths.visible(np.array([[0.075, -0.3]]), np.array([[0.075, 0.3]]))[0]
