@@ -34,7 +34,7 @@ from planner.showrun import CONVERGED_DISTANCE
 from planner.yielding import MakeWay
 
 # m: a standing robot that moved this far (its tracked pose, a lost robot's coast) gets its
-# paths rebuilt; below it the paths of the last build stand (they are 3-4 mm optimistic anyway)
+# paths rebuilt; below it the paths of the last build stand (they are a few mm optimistic anyway)
 STANDING_MOVED = 5e-3
 # the most standing robots the paths go round: their cost grows with the cube of the edges (16
 # per robot), and a camera that drops out at 1000 robots stands them all at once; beyond it
@@ -376,19 +376,13 @@ class Planner:
         ):
             return
         self._standing_at = standing.copy()
-        clearance = self.robot.radius + self.robot.max_tracking_error
         extra = standing_robot_obstacles(
             standing,
             radius=self.robot.radius,
             eps_max=self.robot.max_tracking_error,
             obstacles=self.obstacles.polygons,
         )
-        if extra:
-            self._paths = Paths.build(
-                [*self.obstacles.polygons, *extra], clearance=clearance, arena_half=self._arena_half
-            )
-        else:
-            self._paths = _paths_for(self.obstacles, self.robot, self._arena_half)
+        self._paths = _paths_for(self.obstacles, self.robot, self._arena_half, extra)
         self._goal_paths = None
 
     def _path_table(self) -> GoalPaths:
@@ -473,13 +467,17 @@ class Planner:
 
 
 def _paths_for(
-    obstacles: ObstacleSet, robot: RobotType, arena_half: np.ndarray | Sequence[float] | None
+    obstacles: ObstacleSet,
+    robot: RobotType,
+    arena_half: np.ndarray | Sequence[float] | None,
+    extra: Sequence[np.ndarray] = (),
 ) -> Paths | None:
-    """The visibility graph of the static obstacles (None without any)."""
-    if len(obstacles) == 0 or arena_half is None:
+    """The visibility graph of the static obstacles and ``extra`` path obstacles ((k, 2) m
+    each: the standing robots', planner.pathing.standing_robot_obstacles); None without any."""
+    if (len(obstacles) == 0 and not extra) or arena_half is None:
         return None
     return Paths.build(
-        obstacles.polygons,
+        [*obstacles.polygons, *extra],
         clearance=robot.radius + robot.max_tracking_error,
         arena_half=arena_half,
     )

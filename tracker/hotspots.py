@@ -207,7 +207,7 @@ class HotSpots:
         so not C), and C read as off contradicted the robot's code: suspect for good, its goal
         dropped, 10 s without it."""
         out = self.in_zone(places)
-        pulled = getattr(self, "_pulled", np.zeros((0, 2)))
+        pulled = self._pulled
         if pulled.shape[0] and places.shape[0]:
             near = np.linalg.norm(places[:, None, :] - pulled[None], axis=2)
             by_pull = (near <= self.cfg.led_margin).any(axis=1)
