@@ -1,8 +1,8 @@
 """Issue 17, campaign episode 6 reduced to NH-ORCA alone (deterministic, exact kinematics): a
 hexagonal pack of robots holds its goals (25 mm gaps, random headings) and an intruder that does
 not react walks through it. Per crossing the least clearance between the intruder and a robot
-and between two robots. A robot held in the pack used to back away at the few cm/s P_AHV
-allows behind it and be walked into.
+and between two robots. A robot held in the pack and facing away backs off at the few cm/s
+P_AHV allows behind it, and a pack with no room between its robots cannot part in time.
 
     .venv/bin/python scripts/intruder_pack.py [--trials 24] [--seed 0]
 
