@@ -512,36 +512,71 @@ class TrackManager:
         if idx.size == 0:
             return
         pts = np.ascontiguousarray(xy[idx], dtype=np.float64)
-        th = pred_theta[slots]
-        ahead = np.column_stack([np.cos(th), np.sin(th)])
-        left = np.column_stack([-ahead[:, 1], ahead[:, 0]])
         half = 0.5 * cfg.led_spacing
-        r_at = pred_pos[slots] - half * ahead
-        f_at = pred_pos[slots] + half * ahead
-        jr = nearest_within(pts, r_at, cfg.partial_gate)
-        jf = nearest_within(pts, f_at, cfg.partial_gate)
-        jf[jr >= 0] = -1  # R first
+
+        def explain(centre: np.ndarray, heading: np.ndarray):
+            """The blobs a robot at (centre (k, 2), heading (k,)) would show: R (else F) within
+            partial_gate of its place, and C (or -1). Returns jr, jf, jc, R measured."""
+            along = np.column_stack([np.cos(heading), np.sin(heading)])
+            side = np.column_stack([-along[:, 1], along[:, 0]])
+            jr = nearest_within(pts, centre - half * along, cfg.partial_gate)
+            jf = nearest_within(pts, centre + half * along, cfg.partial_gate)
+            jf[jr >= 0] = -1  # R first
+            # R measured (or from F along the heading)
+            r_meas = np.where(
+                (jr >= 0)[:, None],
+                pts[np.maximum(jr, 0)],
+                pts[np.maximum(jf, 0)] - cfg.led_spacing * along,
+            )
+            # C near where the heading puts it (wider than the anchor's gate: a turn the
+            # prediction missed swings C about the anchor), at its distance from the anchor
+            jc = nearest_within(pts, r_meas + cfg.c_offset * side, cfg.partial_c_gate)
+            anchor = np.where(jr >= 0, jr, jf)
+            jc[(jc == anchor) | (anchor < 0)] = -1
+            if (jc >= 0).any():
+                span = np.where(jr >= 0, cfg.c_offset, np.hypot(cfg.led_spacing, cfg.c_offset))
+                gap = np.linalg.norm(pts[np.maximum(jc, 0)] - pts[np.maximum(anchor, 0)], axis=1)
+                # (1.5 mm: R is 36 mm from F, C 39 mm; centroids are good to a few tenths)
+                jc[np.abs(gap - span) > cfg.partial_c_span] = -1
+            return jr, jf, jc, r_meas
+
+        th = pred_theta[slots]
+        jr, jf, jc, r_meas = explain(pred_pos[slots], th)
         ok = (jr >= 0) | (jf >= 0)
+        # A coasting robot has often stopped -- the planner stops a robot whose pose is not
+        # fresh (docs/architecture.md section 13) -- while the prediction drives on at the last
+        # speed. Driven on for 0.27 s at 0.13 m/s it put R on the F of a robot standing beside
+        # a reflection (its R merged there), and the track jumped 36 mm ahead of the robot
+        # (paper show seed 16). So the blobs are also explained by the robot where it was last
+        # measured: where only that explains one, it is taken; where both do with places more
+        # than partial_gate apart, only C (its span from the anchor) tells them apart, and
+        # without C the track coasts rather than guess.
+        still = self.t_seen[slots] < t
+        if still.any():
+            th0 = wrap_angle(self.theta[slots])
+            jr0, jf0, jc0, r0 = explain(self.pos[slots], th0)
+            ok0 = still & ((jr0 >= 0) | (jf0 >= 0))
+            mid_p = r_meas + half * np.column_stack([np.cos(th), np.sin(th)])
+            mid_0 = r0 + half * np.column_stack([np.cos(th0), np.sin(th0)])
+            apart = np.linalg.norm(mid_p - mid_0, axis=1) > cfg.partial_gate
+            both = ok & ok0 & apart
+            take0 = ok0 & (~ok | (both & (jc0 >= 0) & (jc < 0)))
+            ok &= ~(both & (jc < 0) & (jc0 < 0))
+            ok |= take0
+            jr, jf, jc = (
+                np.where(take0, jr0, jr),
+                np.where(take0, jf0, jf),
+                np.where(take0, jc0, jc),
+            )
+            r_meas = np.where(take0[:, None], r0, r_meas)
+            th = np.where(take0, th0, th)
         if not ok.any():
             return
-        slots, jr, jf, ahead, left, th = slots[ok], jr[ok], jf[ok], ahead[ok], left[ok], th[ok]
-        # R measured (or from F along the predicted heading)
-        r_meas = np.where(
-            (jr >= 0)[:, None],
-            pts[np.maximum(jr, 0)],
-            pts[np.maximum(jf, 0)] - cfg.led_spacing * ahead,
-        )
+        slots, jr, jf, jc, th, r_meas = slots[ok], jr[ok], jf[ok], jc[ok], th[ok], r_meas[ok]
+        ahead = np.column_stack([np.cos(th), np.sin(th)])
+        left = np.column_stack([-ahead[:, 1], ahead[:, 0]])
         c_at = r_meas + cfg.c_offset * left
-        # C near where the heading puts it (wider than the anchor's gate: a turn the
-        # prediction missed swings C about the anchor), at its distance from the anchor
-        jc = nearest_within(pts, c_at, cfg.partial_c_gate)
         anchor = np.where(jr >= 0, jr, jf)
-        jc[jc == anchor] = -1
-        if (jc >= 0).any():
-            span = np.where(jr >= 0, cfg.c_offset, np.hypot(cfg.led_spacing, cfg.c_offset))
-            gap = np.linalg.norm(pts[np.maximum(jc, 0)] - pts[anchor], axis=1)
-            # (1.5 mm: R is 36 mm from F, C 39 mm; centroids are good to a few tenths)
-            jc[np.abs(gap - span) > cfg.partial_c_span] = -1
         # one blob for one track: the first in slot order keeps it
         taken = np.concatenate([anchor, jc[jc >= 0]])
         if np.unique(taken).size < taken.size:

@@ -46,6 +46,10 @@ from swarmstage.simulation import Events, SimOptions
 
 log = logging.getLogger(__name__)
 
+# frames the warm-up captures, at most, for one the camera delivers (the realistic profile's
+# bursts are a few frames; a camera that delivers none of these is broken)
+WARM_UP_CAPTURES = 100
+
 
 class PtyDongle:
     """The radio dongle's side of a pseudo-terminal: the firmware bank reads what the radio
@@ -424,8 +428,18 @@ class SimNode:
         """Repeat the first frame and clock tick until the first commands come back: nodes
         that start in any order (processes) all see the run's first inputs, and no tick is
         missed while subscriptions propagate. The repeated frame has the same index and stamp,
-        so the tracker takes it once."""
+        so the tracker takes it once. The realistic camera drops frames in bursts, the first
+        ones too (campaign seed 0, episode 167: the tick named frame -1 and the run crashed):
+        frames are captured until one is delivered, at the same world time."""
         self.publish_frame()
+        for _ in range(WARM_UP_CAPTURES):
+            if self.last_published >= 0:
+                break
+            self.publish_frame()
+        else:
+            raise RuntimeError(
+                f"the camera delivered none of the first {WARM_UP_CAPTURES + 1} frames"
+            )
         first = self.clock.tick
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:

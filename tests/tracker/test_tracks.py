@@ -206,3 +206,47 @@ def test_a_turning_track_without_its_pair_takes_its_heading_from_c():
         assert tm.partial[0] and samples[0] == 1 and lost.size == 0
         assert abs(tm.theta[0] - th) < 1e-9
         np.testing.assert_allclose(tm.pos[0], [0.0, 0.0], atol=1e-12)
+
+
+def test_a_coasting_track_of_a_robot_that_stopped_does_not_take_its_f_for_r():
+    """Issue 17 (paper show, seed 16): a robot driving at 0.13 m/s stops beside a reflection,
+    its R merged there; for 0.27 s nothing of it is seen, then its F. The planner stops a
+    robot whose pose is not fresh, but the track's prediction drove on: it put R within
+    partial_gate of the robot's F and the track jumped 36 mm ahead of the robot (invisible for
+    1.8 s). F alone fits both (R of the robot driven on, F of the robot stopped): the track
+    coasts; F with C (39 mm from F) is the robot stopped."""
+    from simrobots.camera import led_positions
+
+    cfg = TrackConfig()
+    dt = 1 / 30
+    speed = 0.13  # m/s, along +x
+    k_stop = 10
+    hidden = 8  # frames with nothing of the robot seen
+    tm = TrackManager(cfg)
+    for k in range(k_stop + 1):
+        tm.step(k * dt, blobs([[speed * k * dt, 0.0, 0.0]]))  # R, F, C: a pair each frame
+    assert abs(tm.vel[0, 0] - speed) < 0.005
+    last, pos = tm.t_seen[0], tm.pos[0].copy()
+    stop = np.array([[speed * k_stop * dt + 0.004, 0.0, 0.0]])  # it stopped 4 mm further on
+    _, F, C = led_positions(stop)[0]
+    for k in range(k_stop + 1, k_stop + 1 + hidden):
+        tm.step(k * dt, np.zeros((0, 2)))
+    first = k_stop + 1 + hidden
+    # the trap: the prediction puts R on the robot's F at the first frame F is seen
+    pred = tm.predict(first * dt)[0][0]
+    assert np.linalg.norm(pred - [0.5 * cfg.led_spacing, 0.0] - F) < 0.5 * cfg.partial_gate
+    for k in range(first, first + 2):  # F alone (R merged, C off): the track coasts
+        _, _, lost, used = tm.step(k * dt, np.array([F]))
+        assert lost.size == 0 and not used.any() and not tm.partial[0]
+        assert tm.t_seen[0] == last and np.array_equal(tm.pos[0], pos)
+    for k in range(first + 2, first + 5):  # C lit: F and C are the robot stopped
+        samples, _, lost, used = tm.step(k * dt, np.array([F, C]))
+        assert tm.partial[0] and tm.t_seen[0] == k * dt and used.all() and samples[0] == 1
+        np.testing.assert_allclose(tm.pos[0], stop[0, :2], atol=1e-9)
+        assert abs(tm.theta[0]) < 1e-9
+    assert abs(tm.vel[0, 0]) < 0.02  # measured at rest, the velocity decays
+    # the last measured place alone explains F (the prediction has run off): it is taken
+    tm.vel[0] = [0.3, 0.0]
+    tm.step((first + 6) * dt, np.array([F]))
+    assert tm.partial[0]
+    np.testing.assert_allclose(tm.pos[0], stop[0, :2], atol=1e-9)
