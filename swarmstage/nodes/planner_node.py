@@ -67,6 +67,8 @@ EXPLAINED_WITHIN = 2.0 / 3.0  # of the robot's diameter (0.06 m for the e-puck, 
 # stands where that disk was, so the disk was that robot, or it is gone
 REMEMBERED_CLEAR_AFTER = 2.0  # s: a disk remembered this long keeps goals clear of it (below:
 # a robot gone for a frame or two, soon detected again; goals are not pushed about for it)
+STANDING_WITHIN = 0.015  # m: an anonymous disk this close to one of the last message is
+# the same one standing (the tracker's pose noise of a robot at rest is about a millimetre)
 
 
 class PlannerNode:
@@ -166,6 +168,10 @@ class PlannerNode:
         self.remembered = np.zeros((0, 2))
         self.remembered_since = np.zeros(0)  # (k,) s: the stamp each disk was last published
         self.remembered_max = 0  # the most disks remembered at once
+        # (k, 2) m, (k,) s: the tracker's anonymous disks of its newest message, each with the
+        # stamp since which a disk has been published there (within STANDING_WITHIN)
+        self.standing = np.zeros((0, 2))
+        self.standing_since = np.zeros(0)
         self.remembered_ticks = 0  # ticks that avoided at least one remembered disk
         self.obstacle_ticks = 0  # ticks that avoided at least one obstacle disk
         self.obstacles_dropped = 0  # ticks whose newest obstacles were too old to use
@@ -260,6 +266,7 @@ class PlannerNode:
                 self._explain(self.poses[self.locked & self.valid & (self.age == 0.0), :2])
             # a new detection within a robot radius replaces a remembered disk
             self._forget(msg.positions, self.robot.radius)
+            self._stand(msg)
             self.remembered_max = max(self.remembered_max, self.remembered.shape[0])
             self.obstacles = msg
 
@@ -276,6 +283,18 @@ class PlannerNode:
         self.remembered = self.remembered[keep]
         self.remembered_since = self.remembered_since[keep]
 
+    def _stand(self, msg: ObstaclesMsg) -> None:
+        """Carry each disk's standing-since stamp over from the last message where a disk of
+        it lies within STANDING_WITHIN; a disk new there stands since ``msg.stamp``."""
+        since = np.full(len(msg), float(msg.stamp))
+        if len(msg) and self.standing.shape[0]:
+            d = np.linalg.norm(msg.positions[:, None, :] - self.standing[None, :, :], axis=2)
+            j = np.argmin(d, axis=1)
+            there = d[np.arange(len(msg)), j] <= STANDING_WITHIN
+            since[there] = self.standing_since[j[there]]
+        self.standing = np.array(msg.positions, np.float64).reshape(-1, 2)
+        self.standing_since = since
+
     def remembered_clear(self, stamp: float) -> np.ndarray:
         """(k, 2) m: the disks remembered for REMEMBERED_CLEAR_AFTER s or more at ``stamp``
         (s): goals keep min_goal_spacing from them. Campaign default seed 0 episode 50: an
@@ -283,6 +302,15 @@ class PlannerNode:
         47 mm from a goal: its robot spun 25 s short of it, the step stuck."""
         old = stamp - self.remembered_since >= REMEMBERED_CLEAR_AFTER
         return self.remembered[old]
+
+    def standing_clear(self, stamp: float) -> np.ndarray:
+        """(k, 2) m: the tracker's anonymous disks published at one place (STANDING_WITHIN)
+        for REMEMBERED_CLEAR_AFTER s or more at ``stamp`` (s): goals keep min_goal_spacing
+        from them too. Campaign default seed 0 episode 175: two reflections 36 mm apart, an
+        anonymous robot from the first frame to the last (tracker.tracker: such a pair stays
+        an obstacle), sat 43 mm from a goal: its robot stood 64 mm short of it for 20 s."""
+        old = stamp - self.standing_since >= REMEMBERED_CLEAR_AFTER
+        return self.standing[old]
 
     def on_external(self, msg: ObstaclesMsg) -> None:
         if self.external is None or msg.stamp >= self.external.stamp:
@@ -439,7 +467,8 @@ class PlannerNode:
         # a lost robot stands somewhere on its coast path: goals made now keep clear of all of
         # it, not only of its coasted pose (docs/architecture.md section 13)
         lost_path = self.coast_paths(fresh, among=~active)
-        ghosts = self.remembered_clear(stamp)  # less any on a fresh robot (that robot itself)
+        # less any on a fresh robot (that robot itself)
+        ghosts = np.vstack([self.remembered_clear(stamp), self.standing_clear(stamp)])
         clear = [ghosts[_far_from(ghosts, self.poses[fresh, :2], self.robot.radius)]]
         if lost_path is not None:
             clear.append(lost_path[0])

@@ -434,3 +434,37 @@ def test_goals_keep_clear_of_a_disk_remembered_for_long(node, epuck):
     assert goals.shape[0] > 0
     assert np.linalg.norm(goals - ghost, axis=1).min() >= epuck.min_goal_spacing - 1e-3
     assert p.runner.state == "finished"  # the step converged, held and the show ended
+
+
+def test_goals_keep_clear_of_a_disk_published_at_one_place_for_long(node, epuck):
+    """Campaign default seed 0 episode 175: two reflections 36 mm apart were an anonymous
+    robot in every message from the first frame to the last (tracker.tracker keeps such a
+    pair an obstacle), 43 mm from a goal: its robot stood 64 mm short of it for 20 s, the step
+    stuck. A disk published at one place for REMEMBERED_CLEAR_AFTER (2 s) keeps goals
+    min_goal_spacing from it like a remembered one; the robots converge, never touching it."""
+    from planner.goals import generate_goals
+    from swarmstage.nodes.planner_node import REMEMBERED_CLEAR_AFTER
+
+    goals = generate_goals(_show().steps[0].patterns, 4, seed=1, min_spacing=epuck.min_goal_spacing)
+    ghost = goals.positions[0] + [0.04, 0.0]
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False, seed=1)
+    everyone = np.ones(len(IDS), bool)
+    # the tracker's pose noise of a thing at rest: +-1 mm about the ghost
+    rng = np.random.default_rng(4)
+    path, commands = _closed_loop(
+        p,
+        START.copy(),
+        150,
+        seen=lambda t: everyone,
+        obstacles=lambda t: ghost + rng.uniform(-0.001, 0.001, 2),
+    )
+    assert p.remembered.shape[0] == 0  # never gone: in every message, nothing remembered
+    assert p.standing_since.tolist() == [0.1]  # the same disk all along, since the first
+    gap = np.linalg.norm(path[:, :, :2] - ghost, axis=2).min()
+    assert gap >= 2 * epuck.radius - 1e-3, gap
+    late = [c for c in commands if c.stamp >= REMEMBERED_CLEAR_AFTER + 0.2]
+    goals = np.vstack([c.goal for c in late])
+    goals = goals[np.isfinite(goals[:, 0])]
+    assert goals.shape[0] > 0
+    assert np.linalg.norm(goals - ghost, axis=1).min() >= epuck.min_goal_spacing - 2e-3
+    assert p.runner.state == "finished"  # the step converged, held and the show ended
