@@ -551,6 +551,7 @@ class TrackManager:
         # measured: where only that explains one, it is taken; where both do with places more
         # than partial_gate apart, only C (its span from the anchor) tells them apart, and
         # without C the track coasts rather than guess.
+        prior = pred_pos[slots]  # (k, 2) m: where each track's robot is believed to be
         still = self.t_seen[slots] < t
         if still.any():
             th0 = wrap_angle(self.theta[slots])
@@ -570,9 +571,11 @@ class TrackManager:
             )
             r_meas = np.where(take0[:, None], r0, r_meas)
             th = np.where(take0, th0, th)
+            prior = np.where(take0[:, None], self.pos[slots], prior)
         if not ok.any():
             return
         slots, jr, jf, jc, th, r_meas = slots[ok], jr[ok], jf[ok], jc[ok], th[ok], r_meas[ok]
+        prior = prior[ok]
         ahead = np.column_stack([np.cos(th), np.sin(th)])
         left = np.column_stack([-ahead[:, 1], ahead[:, 0]])
         c_at = r_meas + cfg.c_offset * left
@@ -589,12 +592,13 @@ class TrackManager:
                 else:
                     seen_blob.update(mine)
             slots, jr, jf, jc, anchor = slots[keep], jr[keep], jf[keep], jc[keep], anchor[keep]
-            ahead, left, th, r_meas, c_at = (
+            ahead, left, th, r_meas, c_at, prior = (
                 ahead[keep],
                 left[keep],
                 th[keep],
                 r_meas[keep],
                 c_at[keep],
+                prior[keep],
             )
         theta = th.copy()
         with_c = (jc >= 0) & (jr >= 0)
@@ -611,6 +615,28 @@ class TrackManager:
             )
             hd = np.column_stack([np.cos(theta[f_c]), np.sin(theta[f_c])])
             r_meas[f_c] = pts[jf[f_c]] - cfg.led_spacing * hd
+        # Without C one LED fixes the centre only to a circle of led_spacing / 2 about it: the
+        # centre is taken where that circle comes nearest the believed one, the heading along
+        # it. A robot driving along its heading gets the predicted pose; one turning on the
+        # spot keeps its centre and the heading follows the LED. (Campaign seed 0, episode 45:
+        # a robot turned 1 rad on the spot beside a reflection, R alone seen; the predicted
+        # heading held, R's arc dragged the centre 21 mm off, the track turned suspect and
+        # the robot was lost for good.)
+        no_c = np.flatnonzero(jc < 0)
+        if no_c.size:
+            a = pts[anchor[no_c]]
+            rel = prior[no_c] - a
+            dist = np.linalg.norm(rel, axis=1)
+            sure = dist > 0.25 * half  # the believed centre well off the LED: a direction
+            if sure.any():
+                k = no_c[sure]
+                u = rel[sure] / dist[sure, None]
+                is_r = jr[k] >= 0
+                u = np.where(is_r[:, None], u, -u)  # R -> centre, centre -> F: the heading
+                theta[k] = np.arctan2(u[:, 1], u[:, 0])
+                r_meas[k] = np.where(is_r[:, None], a[sure], a[sure] - cfg.led_spacing * u)
+                side = np.column_stack([-u[:, 1], u[:, 0]])
+                c_at[k] = r_meas[k] + cfg.c_offset * side
         heading = np.column_stack([np.cos(theta), np.sin(theta)])
         mid = r_meas + half * heading
         sample = np.where(jc >= 0, 1, 0).astype(np.int8)

@@ -250,3 +250,35 @@ def test_a_coasting_track_of_a_robot_that_stopped_does_not_take_its_f_for_r():
     tm.step((first + 6) * dt, np.array([F]))
     assert tm.partial[0]
     np.testing.assert_allclose(tm.pos[0], stop[0, :2], atol=1e-9)
+
+
+def test_a_track_turning_on_the_spot_seen_by_r_alone_keeps_its_centre():
+    """Campaign seed 0, episode 45: a robot beside a reflection turned 1 rad on the spot at
+    4.9 rad/s with only R seen (F merged, C off in those frames). The predicted heading held,
+    R's arc dragged the track's centre 21 mm off, the track turned suspect and the robot was
+    lost for good. One LED puts the centre on a circle of led_spacing / 2 about it: the point
+    of it nearest the believed centre is taken, and the heading points along it."""
+    from simrobots.camera import led_positions
+
+    cfg = TrackConfig()
+    dt = 1 / 30
+    tm = TrackManager(cfg)
+    for k in range(4):  # at rest, all three LEDs
+        tm.step(k * dt, blobs([[0.1, 0.2, 0.5]]))
+    rate = -4.9  # rad/s, on the spot
+    for k in range(4, 4 + 12):  # 12 frames: 1.96 rad, R alone
+        th = 0.5 + rate * (k - 3) * dt
+        R = led_positions(np.array([[0.1, 0.2, th]]))[0, 0]
+        _, _, lost, used = tm.step(k * dt, R[None])
+        assert lost.size == 0 and used.all() and tm.partial[0]
+        assert np.linalg.norm(tm.pos[0] - [0.1, 0.2]) < 1e-9, (k, tm.pos[0])
+        assert abs(wrap_angle(tm.theta[0] - th)) < 1e-9
+    # driving straight with R alone, the centre follows the prediction as before
+    tm2 = TrackManager(cfg)
+    for k in range(6):
+        tm2.step(k * dt, blobs([[0.1 * k * dt, 0.0, 0.0]]))
+    for k in range(6, 12):
+        R = led_positions(np.array([[0.1 * k * dt, 0.0, 0.0]]))[0, 0]
+        tm2.step(k * dt, R[None])
+        np.testing.assert_allclose(tm2.pos[0], [0.1 * k * dt, 0.0], atol=1e-9)
+        assert abs(tm2.theta[0]) < 1e-9
