@@ -24,18 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from planner.control import SETTLE_DISTANCE, preferred_velocity  # noqa: E402
 from planner.nhorca import nh_orca  # noqa: E402
+from swarmstage.bench.avoidance import unicycle  # noqa: E402
 from swarmstage.config import load_robot_type  # noqa: E402
-
-
-def unicycle(poses: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
-    """Exact integration of constant (v, w) over dt; poses (n, 3)."""
-    x, y, th = poses.T
-    straight = np.abs(w) < 1e-12
-    ws = np.where(straight, 1.0, w)
-    th2 = th + w * dt
-    dx = np.where(straight, v * dt * np.cos(th), v / ws * (np.sin(th2) - np.sin(th)))
-    dy = np.where(straight, v * dt * np.sin(th), -v / ws * (np.cos(th2) - np.cos(th)))
-    return np.column_stack([x + dx, y + dy, np.arctan2(np.sin(th2), np.cos(th2))])
 
 
 def pack(rings: int, spacing: float) -> np.ndarray:

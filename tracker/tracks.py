@@ -551,27 +551,26 @@ class TrackManager:
         # measured: where only that explains one, it is taken; where both do with places more
         # than partial_gate apart, only C (its span from the anchor) tells them apart, and
         # without C the track coasts rather than guess.
-        prior = pred_pos[slots]  # (k, 2) m: where each track's robot is believed to be
-        still = self.t_seen[slots] < t
-        if still.any():
-            th0 = wrap_angle(self.theta[slots])
-            jr0, jf0, jc0, r0 = explain(self.pos[slots], th0)
-            ok0 = still & ((jr0 >= 0) | (jf0 >= 0))
-            mid_p = r_meas + half * np.column_stack([np.cos(th), np.sin(th)])
-            mid_0 = r0 + half * np.column_stack([np.cos(th0), np.sin(th0)])
-            apart = np.linalg.norm(mid_p - mid_0, axis=1) > cfg.partial_gate
-            both = ok & ok0 & apart
-            take0 = ok0 & (~ok | (both & (jc0 >= 0) & (jc < 0)))
-            ok &= ~(both & (jc < 0) & (jc0 < 0))
-            ok |= take0
-            jr, jf, jc = (
-                np.where(take0, jr0, jr),
-                np.where(take0, jf0, jf),
-                np.where(take0, jc0, jc),
-            )
-            r_meas = np.where(take0[:, None], r0, r_meas)
-            th = np.where(take0, th0, th)
-            prior = np.where(take0[:, None], self.pos[slots], prior)
+        # (every slot here coasts: a track detected this frame by its pair is not among them)
+        th0 = wrap_angle(self.theta[slots])
+        jr0, jf0, jc0, r0 = explain(self.pos[slots], th0)
+        ok0 = (jr0 >= 0) | (jf0 >= 0)
+        mid_p = r_meas + half * np.column_stack([np.cos(th), np.sin(th)])
+        mid_0 = r0 + half * np.column_stack([np.cos(th0), np.sin(th0)])
+        apart = np.linalg.norm(mid_p - mid_0, axis=1) > cfg.partial_gate
+        both = ok & ok0 & apart
+        take0 = ok0 & (~ok | (both & (jc0 >= 0) & (jc < 0)))
+        ok &= ~(both & (jc < 0) & (jc0 < 0))
+        ok |= take0
+        jr, jf, jc = (
+            np.where(take0, jr0, jr),
+            np.where(take0, jf0, jf),
+            np.where(take0, jc0, jc),
+        )
+        r_meas = np.where(take0[:, None], r0, r_meas)
+        th = np.where(take0, th0, th)
+        # (k, 2) m: where each track's robot is believed to be
+        prior = np.where(take0[:, None], self.pos[slots], pred_pos[slots])
         if not ok.any():
             return
         slots, jr, jf, jc, th, r_meas = slots[ok], jr[ok], jf[ok], jc[ok], th[ok], r_meas[ok]
