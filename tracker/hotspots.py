@@ -104,6 +104,13 @@ class HotSpots:
             [cs * cs * i1 + sn * sn * i2, sn * sn * i1 + cs * cs * i2, cs * sn * (i1 - i2)], axis=1
         )
         self._zone_r = a1
+        # only a spot no larger than an LED's blob vouches that nothing merged into it: a lit
+        # LED merging into it pulls its blob off by millimetres. A glare patch is split into
+        # cores by the detector, and an LED merges into whichever core is nearest it (or
+        # pulls a large blob by under ``clean``); its own blob stays put. Paper show seed 16:
+        # a robot's lit C 17 mm inside a glare patch's 60 mm zone left the patch's blob 1.1 mm
+        # off its spot; C read as off contradicted the code, the robot was anonymous for 10 s
+        self._compact = cfg.reach * np.sqrt(np.maximum(lam1, 0.0)) <= cfg.led_margin
         key = (self._zone_c.tobytes(), self._zone_inv.tobytes())
         if key != self._zone_key:  # redraw only when the zones changed
             self._zone_key = key
@@ -188,7 +195,7 @@ class HotSpots:
             hot[j[own][zone]] = True
             own[np.flatnonzero(own)[~zone]] = False
         self._own_spots = own
-        merged = ~own | (d > self.cfg.clean)
+        merged = ~own | (d > self.cfg.clean) | ~self._compact
         self._merged_c, self._merged_r = c[merged], r[merged]
         self._pulled = pts[j[own & (d > self.cfg.clean)]]
         return hot
@@ -196,9 +203,10 @@ class HotSpots:
     def masked(self, places: np.ndarray) -> np.ndarray:
         """(p,) bool: places (p, 2) m where a lit LED could not be seen as a blob of its own
         this frame: inside the zone of a learned spot whose own blob is missing or pulled off
-        it (:meth:`match`, called first for the frame): an LED there merged with the
-        reflection. A zone whose reflection sits clean on its spot hides nothing: a C LED
-        missing beside it is off.
+        it (:meth:`match`, called first for the frame), or of a spot larger than an LED's blob
+        (a glare patch: its blob is split into cores, and an LED merges into any of them): an
+        LED there merged with the reflection. A zone whose compact reflection sits clean on
+        its spot hides nothing: a C LED missing beside it is off.
 
         Also a place within ``led_margin`` of a spot's own blob that is pulled off it, inside
         the zone or not: an LED brighter than the reflection pulls the merged blob most of the

@@ -259,7 +259,8 @@ def test_an_led_pulling_a_reflection_to_itself_outside_the_zone_is_unknown():
 def test_a_light_beside_a_reflection_is_not_the_reflection():
     """HotSpots.match: per learned spot only the blob nearest to it is hot; another blob in
     its zone (a robot's LED 10 mm from a glare patch whose zone reaches 20 mm) is not. C is
-    unknown (masked) in a zone only when the spot's own blob is missing or pulled off it."""
+    unknown (masked) in a zone when the spot's own blob is missing or pulled off it, and
+    always in the zone of a spot larger than an LED's blob (paper show seed 16)."""
     hs = HotSpots()
     spot = np.array([0.1, 0.2])
     glare = np.array([[16e-6, 16e-6, 0.0]])  # 4 mm sigma: the zone reaches 3 x 4 + 8 = 20 mm
@@ -267,6 +268,21 @@ def test_a_light_beside_a_reflection_is_not_the_reflection():
         hs.update(k / FPS, spot[None], np.ones(1, bool), np.zeros(1, bool), glare)
     led = spot + [0.010, 0.0]
     place = spot + [0.0, 0.012]  # a C place in the zone
+    assert hs.in_zone(np.array([led, place])).tolist() == [True, True]
+    assert hs.match(np.array([spot, led])).tolist() == [True, False]
+    # the reflection alone on its spot, but larger than an LED: a lit C merged into it need
+    # not move its blob (the detector splits a glare patch into cores; seed 16 had a lit C
+    # 17 mm inside a 60 mm zone and the patch's blob 1.1 mm off its spot), so C is unknown
+    assert hs.masked(place[None]).tolist() == [True]
+
+    # a dot no larger than an LED's blob (1.5 mm sigma: 3 x 1.5 <= led_margin, the zone
+    # reaches 12.5 mm) vouches, while its blob sits clean on it, that nothing merged
+    hs = HotSpots()
+    dot = np.array([[2.25e-6, 2.25e-6, 0.0]])
+    for k in range(70):
+        hs.update(k / FPS, spot[None], np.ones(1, bool), np.zeros(1, bool), dot)
+    place = spot + [0.0, 0.010]
+    led = spot + [0.011, 0.0]
     assert hs.in_zone(np.array([led, place])).tolist() == [True, True]
     assert hs.match(np.array([spot, led])).tolist() == [True, False]
     assert hs.masked(place[None]).tolist() == [False]  # the reflection alone on its spot
