@@ -56,7 +56,6 @@ def main() -> None:
         return b
 
     trk.detect = detect
-    rid = int(trk.ids[args.robot])
     for k in range(z["index"].size):
         out = trk.process(Frame(int(z["index"][k]), float(z["stamp"][k]), z["images"][k]))
         pose = z["poses"][k][args.robot]
@@ -66,8 +65,6 @@ def main() -> None:
         hs = trk.hot_spots
         spots = hs.spots
         near = np.flatnonzero(np.linalg.norm(spots - pose[:2], axis=1) < args.near)
-        slot = np.flatnonzero(trk.decoder.lock_code == int(np.flatnonzero(trk.fleet_ids == rid)[0])) \
-            if hasattr(trk, "fleet_ids") else np.zeros(0, int)
         parts = []
         for s in near:
             if xy.shape[0]:
@@ -81,7 +78,9 @@ def main() -> None:
         sm = seen.get("samples")
         tr = trk.tracks
         alive = np.flatnonzero(tr.alive)
-        tj = alive[np.argmin(np.linalg.norm(tr.pos[alive] - pose[:2], axis=1))] if alive.size else -1
+        tj = -1
+        if alive.size:
+            tj = alive[np.argmin(np.linalg.norm(tr.pos[alive] - pose[:2], axis=1))]
         samp = int(sm[tj]) if sm is not None and tj >= 0 and tj < sm.size else -9
         sus = bool(trk.decoder.suspect[tj]) if tj >= 0 else False
         uv = trk.model.arena_to_pixels(leds)
@@ -89,8 +88,11 @@ def main() -> None:
         lit = []
         for u, v in np.round(uv).astype(int):
             lit.append(int(img[max(v - 2, 0) : v + 3, max(u - 2, 0) : u + 3].max()))
-        print(f"{out.stamp:7.3f} RFC px {lit[0]:3d} {lit[1]:3d} {lit[2]:3d} blob@C {dc:5.1f} mm sample {samp:2d} {'S' if sus else ' '} "
-              + " | ".join(parts))
+        flag = "S" if sus else " "
+        print(
+            f"{out.stamp:7.3f} RFC px {lit[0]:3d} {lit[1]:3d} {lit[2]:3d} blob@C {dc:5.1f} mm "
+            f"sample {samp:2d} {flag} " + " | ".join(parts)
+        )
 
 
 if __name__ == "__main__":

@@ -8,7 +8,9 @@ streak is larger than an LED). Its *zone* is that ellipse grown by ``reach`` sta
 plus an LED's radius (``led_margin``): an LED inside it merges with the reflection. From then on a
 blob in a zone is flagged *hot*: it never starts a track, never makes an anonymous robot, and the
 C LED cannot be read in a zone (its sample is unknown, an erasure for the decoder) -- but a
-tracked robot driving over the spot keeps its track.
+tracked robot driving over the spot keeps its track. C is unknown where an LED may have merged
+with the reflection: in the zone of a spot whose own blob is missing or pulled off it this
+frame, and in the bright core of a spot larger than an LED's blob (:meth:`HotSpots.masked`).
 
 A robot standing still is not learned: its R and F blobs are ends of an R/F pair with a C LED
 beside one of them, and every codeword lights C at least every 4 bits, so those blobs never stay
@@ -48,6 +50,9 @@ class HotSpotConfig:
     # m: a spot's own blob this close to it is the reflection alone (nothing merged into it);
     # an LED merging in pulls the centroid off by millimetres
     clean: float = 0.002
+    # standard deviations: the bright core of a spot larger than an LED's blob (a glare
+    # patch), where a lit LED merges into it without moving its blob; C is unknown there
+    core: float = 2.0
 
     def __post_init__(self) -> None:
         if not (self.radius > 0 and self.learn_time > 0 and self.forget_time > 0):
@@ -110,7 +115,17 @@ class HotSpots:
         # pulls a large blob by under ``clean``); its own blob stays put. Paper show seed 16:
         # a robot's lit C 17 mm inside a glare patch's 60 mm zone left the patch's blob 1.1 mm
         # off its spot; C read as off contradicted the code, the robot was anonymous for 10 s
-        self._compact = cfg.reach * np.sqrt(np.maximum(lam1, 0.0)) <= cfg.led_margin
+        # -- within its bright core (``core`` standard deviations plus an LED's radius), where
+        # the patch is bright enough to swallow an LED's core; further out a lit LED keeps a
+        # core of its own (paper seed 6: a C 50-60 mm from that patch is read right)
+        compact = cfg.reach * np.sqrt(np.maximum(lam1, 0.0)) <= cfg.led_margin
+        b1 = cfg.core * np.sqrt(np.maximum(lam1, 0.0)) + cfg.led_margin
+        b2 = cfg.core * np.sqrt(lam2) + cfg.led_margin
+        j1, j2 = 1.0 / b1**2, 1.0 / b2**2
+        core_inv = np.stack(
+            [cs * cs * j1 + sn * sn * j2, sn * sn * j1 + cs * cs * j2, cs * sn * (j1 - j2)], axis=1
+        )
+        self._core_c, self._core_inv = self._zone_c[~compact], core_inv[~compact]
         key = (self._zone_c.tobytes(), self._zone_inv.tobytes())
         if key != self._zone_key:  # redraw only when the zones changed
             self._zone_key = key
@@ -195,7 +210,7 @@ class HotSpots:
             hot[j[own][zone]] = True
             own[np.flatnonzero(own)[~zone]] = False
         self._own_spots = own
-        merged = ~own | (d > self.cfg.clean) | ~self._compact
+        merged = ~own | (d > self.cfg.clean)
         self._merged_c, self._merged_r = c[merged], r[merged]
         self._pulled = pts[j[own & (d > self.cfg.clean)]]
         return hot
@@ -203,10 +218,10 @@ class HotSpots:
     def masked(self, places: np.ndarray) -> np.ndarray:
         """(p,) bool: places (p, 2) m where a lit LED could not be seen as a blob of its own
         this frame: inside the zone of a learned spot whose own blob is missing or pulled off
-        it (:meth:`match`, called first for the frame), or of a spot larger than an LED's blob
-        (a glare patch: its blob is split into cores, and an LED merges into any of them): an
-        LED there merged with the reflection. A zone whose compact reflection sits clean on
-        its spot hides nothing: a C LED missing beside it is off.
+        it (:meth:`match`, called first for the frame), or inside the bright core of a spot
+        larger than an LED's blob (a glare patch: its blob is split into cores, and an LED
+        merges into any of them): an LED there merged with the reflection. Elsewhere a zone
+        whose reflection sits clean on its spot hides nothing: a C LED missing there is off.
 
         Also a place within ``led_margin`` of a spot's own blob that is pulled off it, inside
         the zone or not: an LED brighter than the reflection pulls the merged blob most of the
@@ -215,12 +230,14 @@ class HotSpots:
         so not C), and C read as off contradicted the robot's code: suspect for good, its goal
         dropped, 10 s without it."""
         out = self.in_zone(places)
+        core = self._in_core(places) if out.any() else np.zeros(places.shape[0], dtype=bool)
         pulled = self._pulled
         if pulled.shape[0] and places.shape[0]:
             near = np.linalg.norm(places[:, None, :] - pulled[None], axis=2)
             by_pull = (near <= self.cfg.led_margin).any(axis=1)
         else:
             by_pull = np.zeros(places.shape[0], dtype=bool)
+        by_pull |= core
         if not out.any():
             return by_pull
         c, r = self._merged_c, self._merged_r
@@ -230,6 +247,17 @@ class HotSpots:
         d = np.linalg.norm(places[sel, None, :] - c[None], axis=2)
         out[sel] = (d <= r[None]).any(axis=1)
         return out | by_pull
+
+    def _in_core(self, places: np.ndarray) -> np.ndarray:
+        """(p,) bool: places (p, 2) m inside the bright core of a learned spot larger than an
+        LED's blob (``core`` standard deviations plus ``led_margin``; :meth:`_zones`)."""
+        c, inv = self._core_c, self._core_inv
+        if c.shape[0] == 0 or places.shape[0] == 0:
+            return np.zeros(places.shape[0], dtype=bool)
+        d = places[:, None, :] - c[None]  # (p, e, 2)
+        q = (inv[None, :, 0] * d[..., 0] ** 2 + inv[None, :, 1] * d[..., 1] ** 2
+             + 2 * inv[None, :, 2] * d[..., 0] * d[..., 1])  # fmt: skip
+        return (q <= 1.0).any(axis=1)
 
     def update(
         self,

@@ -260,7 +260,7 @@ def test_a_light_beside_a_reflection_is_not_the_reflection():
     """HotSpots.match: per learned spot only the blob nearest to it is hot; another blob in
     its zone (a robot's LED 10 mm from a glare patch whose zone reaches 20 mm) is not. C is
     unknown (masked) in a zone when the spot's own blob is missing or pulled off it, and
-    always in the zone of a spot larger than an LED's blob (paper show seed 16)."""
+    always in the bright core of a spot larger than an LED's blob (paper show seed 16)."""
     hs = HotSpots()
     spot = np.array([0.1, 0.2])
     glare = np.array([[16e-6, 16e-6, 0.0]])  # 4 mm sigma: the zone reaches 3 x 4 + 8 = 20 mm
@@ -274,6 +274,12 @@ def test_a_light_beside_a_reflection_is_not_the_reflection():
     # not move its blob (the detector splits a glare patch into cores; seed 16 had a lit C
     # 17 mm inside a 60 mm zone and the patch's blob 1.1 mm off its spot), so C is unknown
     assert hs.masked(place[None]).tolist() == [True]
+    # ... within its bright core (2 sigma + led_margin = 16 mm); at 18 mm, still in the zone,
+    # a lit LED keeps a core of its own (paper seed 6), and a C missing there is off
+    outer = spot + [0.0, 0.018]
+    assert hs.in_zone(outer[None]).tolist() == [True]
+    hs.match(np.array([spot, led]))
+    assert hs.masked(outer[None]).tolist() == [False]
 
     # a dot no larger than an LED's blob (1.5 mm sigma: 3 x 1.5 <= led_margin, the zone
     # reaches 12.5 mm) vouches, while its blob sits clean on it, that nothing merged
