@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.assign import WarmAssignment
+from planner.clearing import clear_the_way
 from planner.control import (
     SETTLE_DISTANCE,
     V_PREF_PERTURBATION,
@@ -26,7 +27,7 @@ from planner.control import (
 from planner.failures import FailureDetector
 from planner.goals import CapacityError, Goals, generate_goals
 from planner.nhorca import nh_orca, warm_up
-from planner.obstacles import MovingObstacles, ObstacleSet, as_obstacle_set
+from planner.obstacles import MovingObstacles, ObstacleSet, as_moving, as_obstacle_set
 from planner.pathing import GoalPaths, Paths, standing_robot_obstacles
 from planner.patterns import Pattern
 from planner.robot import RobotType
@@ -123,6 +124,7 @@ class Planner:
         self._goals_for: tuple[int, ...] | None = None  # active set the goals were made for
         self.hold = GoalHold()  # robots at rest on their goals: v_pref = 0 (still yield)
         # robots at rest step aside for a blocked neighbour (planner.yielding)
+        self.clearing = np.zeros(0, dtype=bool)  # robots clearing a moving obstacle's way
         self.make_way = MakeWay(
             radius=robot.radius,
             eps_max=robot.max_tracking_error,
@@ -305,6 +307,24 @@ class Planner:
         # Commands.preferred keeps eq. 5; NH-ORCA gets it perturbed (symmetry breaking).
         perturbed = np.where(holding[:, None], 0.0, preferred)
         perturbed = np.where(yielding[:, None], aside, perturbed)
+        # the robots in a moving obstacle's way ahead part as a group (planner.clearing)
+        clearing = np.zeros(n, dtype=bool)
+        if moving is not None and self.patterns and not self.stopped:
+            mv = as_moving(moving)
+            if mv.positions.shape[0]:
+                away, clearing = clear_the_way(
+                    positions,
+                    mv.positions,
+                    mv.velocities,
+                    mv.radii,
+                    radius=self.robot.radius,
+                    eps_max=self.robot.max_tracking_error,
+                    vp=self.robot.preferred_speed,
+                    ka=self.robot.slowdown_distance,
+                )
+                clearing &= drive & self._known
+                perturbed = np.where(clearing[:, None], away, perturbed)
+        self.clearing = clearing
         if self.v_pref_perturbation > 0.0:
             perturbed = perturb_preferred(
                 perturbed,
