@@ -9,13 +9,15 @@ slowly: a disc at 60-80 % of the robots' top speed walked into a held disk of ro
 of 40 crossings (scripts/intruder_crowd.py), and in campaign episode 6.
 
 So the planner looks further ahead than NH-ORCA. Each moving obstacle faster than
-MIN_SPEED sweeps a *corridor*: along its velocity, from behind its centre to where it will be
-in LOOKAHEAD s; half width w = r_o + r + 2 eps_max + MARGIN. Every robot in the corridor, or in
-a BAND beside it (its neighbours, which must move first), gets v_pref away from the corridor's
-axis, on its own side of it: towards the offset w + BAND for robots inside the corridor (the
-band's robots move with them, eq. 5 towards the band's outer edge), at most Vp. The robots
-part as a group, early; NH-ORCA still runs on every one of them (no contact is traded for
-the way). Behind the obstacle, or out of every corridor, a robot heads home by eq. 5 as before.
+MIN_SPEED sweeps a *corridor*: along its velocity, from its centre to a touch beyond where it
+will be in LOOKAHEAD s; half width w = r_o + r + 2 eps_max + MARGIN. Every robot in the
+corridor, or in a band of BAND_ROWS rows of neighbours beside it (they must move first), gets
+v_pref away from the corridor's axis, on its own side of it: eq. 5 towards the band's outer
+edge, at most Vp. The robots part as a group, early; NH-ORCA still runs on every one of them
+(no contact is traded for the way). Once the obstacle's centre has passed it (it walks away),
+or out of every corridor, a robot heads home by eq. 5 as before. (Two rows and a release a
+touch behind the centre held a ring's robots aside for 26 s of a slow crossing: campaign
+episode 115 timed out.)
 
 All arrays are batched over the n robots in the planner's order; positions in m, velocities
 in m/s.
@@ -28,6 +30,7 @@ import numpy as np
 LOOKAHEAD = 4.0  # s: how far ahead along its velocity a moving obstacle's corridor reaches
 MIN_SPEED = 0.01  # m/s: slower obstacles (an anonymous robot's noise) sweep no corridor
 MARGIN = 0.02  # m: clearance kept beyond touching the obstacle, on top of 2 eps_max
+BAND_ROWS = 1  # rows of neighbours (2 r + eps_max each) beside the corridor that move with it
 
 
 def clear_the_way(
@@ -43,6 +46,7 @@ def clear_the_way(
     lookahead: float = LOOKAHEAD,
     min_speed: float = MIN_SPEED,
     margin: float = MARGIN,
+    band_rows: int = BAND_ROWS,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Preferred velocities for the robots in a moving obstacle's way (module docstring).
 
@@ -76,10 +80,10 @@ def clear_the_way(
     lateral = np.einsum("nkd,kd->nk", rel, side_dir)
     touch = rad + radius  # (k,) centre distance at contact
     half_width = touch + 2.0 * eps_max + margin  # (k,) the corridor
-    band = 2.0 * (2.0 * radius + eps_max)  # m: two rows of neighbours beside it
+    band = band_rows * (2.0 * radius + eps_max)  # m: the rows of neighbours beside it
     reach = speed * lookahead + touch  # (k,) m ahead of the obstacle's centre
-    # behind the obstacle's centre by more than a touch the way is clear again
-    inside = (along > -touch[None]) & (along < reach[None])
+    # once the obstacle's centre has passed a robot it walks away from it: NH-ORCA alone
+    inside = (along > 0.0) & (along < reach[None])
     inside &= np.abs(lateral) < (half_width + band)[None]
     if not inside.any():
         return v_pref, clearing

@@ -17,18 +17,18 @@ KW = dict(radius=R, eps_max=EPS, vp=VP, ka=KA)
 
 def test_the_corridor_ahead_and_its_band_part_to_their_own_sides():
     """An obstacle of radius 0.05 m at the origin walking +x at 0.08 m/s: its corridor reaches
-    0.08 x 4 + 0.095 = 0.415 m ahead; half width 0.095 + 0.02 + 0.02 = 0.135 m, the band two
-    rows of 0.1 m beyond it (0.335 m from the axis)."""
+    0.08 x 4 + 0.095 = 0.415 m ahead; half width 0.095 + 0.02 + 0.02 = 0.135 m, the band a row
+    of 0.1 m beyond it (0.235 m from the axis)."""
     half_width = R + 0.05 + 2 * EPS + MARGIN
-    edge = half_width + 2 * (2 * R + EPS)
-    assert math.isclose(edge, 0.335)
+    edge = half_width + (2 * R + EPS)
+    assert math.isclose(edge, 0.235)
     pos = np.array(
         [
             [0.20, 0.01],  # on the axis ahead, just left of it: full speed to +y
             [0.20, -0.01],  # just right: full speed to -y
-            [0.30, 0.30],  # in the band: eq. 5 towards the band's edge, 0.035 m away
-            [0.30, 0.40],  # beyond the band: left alone
-            [-0.20, 0.0],  # behind the obstacle: the way is clear
+            [0.30, 0.20],  # in the band: eq. 5 towards the band's edge, 0.035 m away
+            [0.30, 0.24],  # beyond the band: left alone
+            [-0.01, 0.05],  # just behind the obstacle's centre: it walks away, NH-ORCA alone
             [0.08 * LOOKAHEAD + 0.095 + 0.01, 0.0],  # beyond the lookahead
         ]
     )
@@ -36,7 +36,7 @@ def test_the_corridor_ahead_and_its_band_part_to_their_own_sides():
     assert clearing.tolist() == [True, True, True, False, False, False]
     np.testing.assert_allclose(v[0], [0.0, VP], atol=1e-15)
     np.testing.assert_allclose(v[1], [0.0, -VP], atol=1e-15)
-    np.testing.assert_allclose(v[2], [0.0, (VP / KA) * (edge - 0.30)], atol=1e-12)
+    np.testing.assert_allclose(v[2], [0.0, (VP / KA) * (edge - 0.20)], atol=1e-12)
     np.testing.assert_allclose(v[3:], 0.0, atol=0.0)
     # the same along any heading: rotate the scene by 2 rad
     c, s = math.cos(2.0), math.sin(2.0)
