@@ -13,7 +13,9 @@ drawn with that are lost and still searched for (``awaited``, planner.failures.L
 .awaited: at most SEARCH_FOR s each): meanwhile it does not converge, and its timeout clock
 stands still (``waited``, s), so a robot the tracker lost at rest is found and rejoins before
 the step moves on (campaign default seed 0 episodes 3, 9, 34 timed out while the search was
-under way). Pure logic on the planner's
+under way). So does it while robots clear the way for a moving obstacle (``clearing``,
+planner.clearing): a person walking along a bar at 0.04 m/s holds its robots aside for half a
+minute (campaign episode 140 timed out). Pure logic on the planner's
 Commands: the same runner serves the ideal loop, the planner node on the bus and the lab PC.
 
 A dynamic step (docs/architecture.md section 12) first forms its a = 0 formation like a static
@@ -78,8 +80,8 @@ class ShowRunner:
         self.converged_since: float | None = None
         self.first_converged: float | None = None  # when the current step first converged
         self.step_started: float | None = None
-        self.waited = 0.0  # s of the current step spent waiting for lost robots
-        self._last_update: tuple[float, bool] | None = None  # (s, waiting) at the last update
+        self.waited = 0.0  # s of the current step spent waiting (lost robots, clearing the way)
+        self._last_update: tuple[float, bool] | None = None  # (s, paused) at the last update
         self.bound: float | None = None  # s, the current step's bound (None: no goals yet)
         self.timed_out: list[int] = []  # the steps that timed out, in order
         self.motion: StepMotion | None = None  # the current step's goal motion (dynamic steps)
@@ -195,19 +197,23 @@ class ShowRunner:
         distance: np.ndarray,
         has_goal: np.ndarray,
         awaited: np.ndarray | None = None,
+        clearing: np.ndarray | None = None,
     ) -> StepChange | None:
         """Feed one tick: ``distance`` (n,) m from each robot to its goal, ``has_goal`` (n,)
         bool, ``awaited`` (n,) bool robots without a goal the step waits for (lost, searched
-        for). Returns a StepChange when the step advanced (or the show finished), by
-        convergence and hold or by the step's timeout."""
+        for), ``clearing`` (n,) bool robots clearing the way for a moving obstacle
+        (planner.clearing: the step waits for it to pass, its timeout clock stands still).
+        Returns a StepChange when the step advanced (or the show finished), by convergence
+        and hold or by the step's timeout."""
         if self.state not in ("moving", "holding") or self.show is None:
             self._last_update = None
             return None
         waiting = awaited is not None and bool(np.any(awaited))
+        paused = waiting or (clearing is not None and bool(np.any(clearing)))
         # the time since the previous update counts as waited if the step waited then
         if self._last_update is not None and self._last_update[1]:
             self.waited += max(0.0, t - self._last_update[0])
-        self._last_update = (t, waiting)
+        self._last_update = (t, paused)
         d = np.asarray(distance)[np.asarray(has_goal, bool)]
         if d.size == 0:
             return None

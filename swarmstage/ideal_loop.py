@@ -116,7 +116,7 @@ def run_ideal(
         anim = runner.anim_time(t)
         trace.add(t, world.poses, cmds.goal, cmds.v, cmds.w, step, world.alive, anim=anim)
         world.set_command(cmds.v, cmds.w)
-        change = runner.update(t, cmds.distance, cmds.goal_index >= 0)
+        change = runner.update(t, cmds.distance, cmds.goal_index >= 0, clearing=planner.clearing)
         if change is not None:
             if change.reason == "timeout":
                 meter.stuck()

@@ -492,7 +492,9 @@ class PlannerNode:
         awaited = None
         if self.valid.any():
             awaited = self.loss.awaited(stamp) & ~self.planner.failed_mask(self.ids.shape[0])
-        change = self.runner.update(stamp, cmds.distance, cmds.goal_index >= 0, awaited)
+        change = self.runner.update(
+            stamp, cmds.distance, cmds.goal_index >= 0, awaited, clearing=self.planner.clearing
+        )
         if change is None and clock != (self.runner.anim_start, self.runner.anim_end):
             self._publish_animation()
         self.node.publish(

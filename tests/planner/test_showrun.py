@@ -109,6 +109,30 @@ def test_a_step_waits_for_an_awaited_robot_neither_converging_nor_timing_out():
     assert (change.step, change.reason) == (1, "converged") and r.waited == 0.0
 
 
+def test_a_step_does_not_time_out_while_robots_clear_the_way():
+    """Robots clearing the way for a moving obstacle (planner.clearing) stop the step's timeout
+    clock (campaign episode 140: a person walking along a bar at 0.04 m/s held its robots aside
+    for half a minute, and the step timed out); without them it runs, and times out."""
+    r = ShowRunner(_show(), max_speed=0.1, timeout_factor=2.0, timeout_pad=1.0)
+    r.start(10.0)
+    has = np.ones(2, bool)
+    far = np.array([0.5, 0.3])
+    assert r.update(10.0, far, has) is None and r.timeout == pytest.approx(11.0)
+    aside = np.array([False, True])
+    for k in range(101):  # 10 s of one robot held aside, 0.3 m from its goal
+        assert r.update(10.1 + 0.1 * k, np.array([0.0, 0.3]), has, clearing=aside) is None
+    assert r.waited == pytest.approx(10.0) and r.timeout == pytest.approx(21.0)
+    assert r.timed_out == []
+    # the obstacle has passed (the tick after the last one held counts as waited): the clock
+    # runs again, and the robot never arrives
+    none = np.zeros(2, bool)
+    assert r.update(20.2, np.array([0.0, 0.3]), has, clearing=none) is None
+    assert r.waited == pytest.approx(10.1)
+    assert r.update(31.0, np.array([0.0, 0.3]), has, clearing=none) is None
+    change = r.update(31.2, np.array([0.0, 0.3]), has, clearing=none)
+    assert (change.step, change.reason) == (1, "timeout") and r.timed_out == [0]
+
+
 def test_an_awaited_robot_sends_a_holding_step_back_to_moving_until_the_search_ends():
     r = ShowRunner(_show(), max_speed=0.1, timeout_factor=2.0, timeout_pad=1.0)
     r.start(0.0)
