@@ -15,6 +15,8 @@ import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
+from simrobots.pairs import close_pairs
+
 # The referee's pair list reaches this far beyond contact plus the sub-steps' motion, m: the
 # smallest separation is measured exactly from the list whenever it is below this.
 _PAIR_PAD = 0.05
@@ -208,9 +210,7 @@ class World:
         r = self.radii
         start = self.poses[:, :2]
         r_max = float(r.max())
-        pairs = cKDTree(start).query_pairs(
-            r=2.0 * r_max + 2.0 * reach + _PAIR_PAD, output_type="ndarray"
-        )
+        pairs = close_pairs(start, 2.0 * r_max + 2.0 * reach + _PAIR_PAD)
         if pairs.shape[0] == 0:
             for k in range(steps):
                 self._check_contacts(np.column_stack([xs[:, k], ys[:, k]]))

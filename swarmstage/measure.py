@@ -35,9 +35,11 @@ from scipy.spatial.distance import pdist
 
 from planner.robot import RobotType
 from planner.showrun import CONVERGED_DISTANCE
+from simrobots.pairs import close_pairs
 
 NO_STEP = -1
 MOVING_DISTANCE = 0.05  # m: a robot that moved less than this has no meaningful path ratio
+_GAP_PAD = 0.05  # m: the least gap is searched among pairs out to 2 r_max + this (simrobots.pairs)
 W_SIGN_THRESHOLD = 0.1  # rad/s: smaller turn rates do not count as a turn (noise near goals)
 AT_REST_DISTANCE = CONVERGED_DISTANCE  # m: a robot this close to its goal has arrived: at rest
 SPIN_TURN_RATE = 0.5  # rad/s: an arrived robot turning faster than this spins (issue bar:
@@ -342,17 +344,22 @@ class Meter:
             self._touching = set()
             return
         xy, r = pos[idx], self.radius[idx]
-        tree = cKDTree(xy)
-        dist, nearest = tree.query(xy, k=2)
-        gaps = dist[:, 1] - (r + r[nearest[:, 1]])
-        self._separation = float(gaps.min())
+        # the pairs out to 2 r_max + _GAP_PAD hold every gap below _GAP_PAD, so the least of
+        # theirs is the least of all once it is below that (a k-d tree otherwise: a sparse swarm)
+        pairs = close_pairs(xy, 2.0 * float(r.max()) + _GAP_PAD)
+        i, j = pairs[:, 0], pairs[:, 1]
+        delta = xy[i] - xy[j]
+        gaps = np.sqrt(np.einsum("pk,pk->p", delta, delta)) - (r[i] + r[j])
+        low = float(gaps.min()) if gaps.size else math.inf
+        if not low <= _GAP_PAD:
+            dist, nearest = cKDTree(xy).query(xy, k=2)
+            low = float((dist[:, 1] - (r + r[nearest[:, 1]])).min())
+        self._separation = low
         self.min_separation = min(self.min_separation, self._separation)
         if self._separation >= 0.0:
             self._touching = set()
             return
-        pairs = tree.query_pairs(r=2.0 * float(r.max()), output_type="ndarray")
-        i, j = pairs[:, 0], pairs[:, 1]
-        touch = np.linalg.norm(xy[i] - xy[j], axis=1) < r[i] + r[j]
+        touch = gaps < 0.0
         now = {(int(idx[a]), int(idx[b])) for a, b in pairs[touch]}
         self.contacts += len(now - self._touching)
         self._touching = now
