@@ -50,6 +50,15 @@ def main() -> None:
         cmd = core.last_commands
         sep = np.linalg.norm(truth[ia, :2] - truth[ib, :2]) - 2 * robot.radius
         rows.append(f"t {t:6.2f} true sep {1000 * sep:6.1f} mm")
+        near = np.flatnonzero(np.linalg.norm(truth[:, :2] - truth[ia, :2], axis=1) < 0.2)
+        rows.append(
+            "   within 0.2 m of A (true): "
+            + ", ".join(
+                f"{j + 1} ({truth[j, 0]:+.3f}, {truth[j, 1]:+.3f}) seen ({core.poses[j, 0]:+.3f}, "
+                f"{core.poses[j, 1]:+.3f}) valid {core.valid[j]}"
+                for j in near
+            )
+        )
         for i in (ia, ib):
             p = core.poses[i]
             err = np.linalg.norm(p[:2] - truth[i, :2]) if np.all(np.isfinite(p)) else np.nan
@@ -62,6 +71,29 @@ def main() -> None:
                 f"locked {core.locked[i]} age {core.age[i]:.2f} s  cmd v {v:+.3f} w {w:+.2f}"
             )
         disks = []
+        if core.obstacles is not None and len(core.obstacles):
+            pts = np.asarray(core.obstacles.positions).reshape(-1, 2)
+            for i in (ia, ib):
+                gap = (
+                    np.linalg.norm(pts - core.poses[i, :2], axis=1)
+                    - core.obstacles.radii
+                    - robot.radius
+                )
+                q = int(np.argmin(gap))
+                rows.append(
+                    f"   robot {i + 1} seen at ({core.poses[i, 0]:+.3f}, {core.poses[i, 1]:+.3f}, "
+                    f"{core.poses[i, 2]:+.2f}): nearest disk gap {1000 * gap[q]:.1f} mm"
+                )
+            for q, vel, rad in zip(
+                core.obstacles.positions,
+                core.obstacles.velocities,
+                core.obstacles.radii,
+                strict=True,
+            ):
+                rows.append(
+                    f"   tracker disk ({q[0]:+.3f}, {q[1]:+.3f}) vel ({vel[0]:+.3f}, {vel[1]:+.3f})"
+                    f" r {1000 * rad:.0f} mm stamp {core.obstacles.stamp:.2f}"
+                )
         for name, pts in (
             ("anonymous", None if core.obstacles is None else core.obstacles.positions),
             ("remembered", core.remembered),

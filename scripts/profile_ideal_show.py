@@ -50,15 +50,17 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--top", type=int, default=40)
     ap.add_argument("--no-profile", action="store_true", help="time only")
-    ap.add_argument("--dump", help="also write the pstats file here (pstats.Stats(F).print_callers)")
+    ap.add_argument("--dump", help="also write the pstats file here (for print_callers)")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     os.environ.setdefault("CI", "1")
     run(2000, 1.0, None)
     prof = None if args.no_profile else cProfile.Profile()
     out = run(args.robots, args.duration, prof)
-    print(f"{args.robots} robots, {args.duration} s: {out['ticks']} ticks, {out['cpu_s']:.1f} s CPU"
-          f" ({1000 * out['cpu_s'] / max(out['ticks'] or 1, 1):.0f} ms per tick, first included)")
+    print(
+        f"{args.robots} robots, {args.duration} s: {out['ticks']} ticks, {out['cpu_s']:.1f} s CPU"
+        f" ({1000 * out['cpu_s'] / max(out['ticks'] or 1, 1):.0f} ms per tick, first included)"
+    )
     if prof is None:
         return
     if args.dump:
