@@ -176,6 +176,7 @@ class PlannerNode:
         self.obstacle_ticks = 0  # ticks that avoided at least one obstacle disk
         self.obstacles_dropped = 0  # ticks whose newest obstacles were too old to use
         self.obstacles_behind = 0  # poses that came before the obstacles of their frame
+        self.disks_moved_out = 0  # disk-ticks: a tracker disk inside a fresh robot moved out
         self.last_stamp = 0.0
         self.first_stamp: float | None = None
         self.tick = 0
@@ -397,7 +398,12 @@ class PlannerNode:
                 d = np.linalg.norm(disks[0][:, None, :] - own[None, :, :], axis=2)
                 keep = d.min(axis=1) >= r
             if keep.any():
-                parts.append(tuple(a[keep] for a in disks))
+                kept = tuple(a[keep] for a in disks)
+                if fresh.any():
+                    kept = (self._out_of_bodies(kept[0], kept[2], self.poses[fresh, :2]),) + kept[
+                        1:
+                    ]
+                parts.append(kept)
                 if self.remembered.shape[0] and keep[: self.remembered.shape[0]].any():
                     self.remembered_ticks += 1
         msg = self.external
@@ -415,6 +421,30 @@ class PlannerNode:
         if not parts:
             return None
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+
+    def _out_of_bodies(self, centres: np.ndarray, radii: np.ndarray, own: np.ndarray) -> np.ndarray:
+        """The tracker's disks, centres (k, 2) m and radii (k,) m, each moved out of the fresh
+        robot it overlaps most (positions own (j, 2) m) along their line of centres, to touching
+        distance: a body cannot stand inside another. A disk that overlaps a robot is a
+        detection displaced or made of stray blobs (campaign episode 218 at 8.4 s: a disk 18 mm
+        into a robot 5 mm from a put-down one); left inside, it asked NH-ORCA to leave it at once
+        at up to the overlap per tick, against the disk beside, and the robot drove into the
+        put-down one. At touching distance it still forbids every approach. Counted in
+        ``disks_moved_out`` (disk-ticks)."""
+        reach = radii[:, None] + self.robot.radius
+        delta = centres[:, None, :] - own[None, :, :]
+        dist = np.linalg.norm(delta, axis=2)
+        overlap = reach - dist
+        worst = np.argmax(overlap, axis=1)
+        rows = np.flatnonzero(overlap[np.arange(centres.shape[0]), worst] > 0.0)
+        if rows.size == 0:
+            return centres
+        j = worst[rows]
+        d = dist[rows, j]  # >= a robot radius: nearer disks were that robot itself
+        out = centres.copy()
+        out[rows] = own[j] + delta[rows, j] * (reach[rows, 0] / d)[:, None]
+        self.disks_moved_out += int(rows.size)
+        return out
 
     def on_clock(self, msg: ClockMsg) -> None:
         self.gate.on_clock(msg)

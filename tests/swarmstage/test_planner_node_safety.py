@@ -468,3 +468,40 @@ def test_goals_keep_clear_of_a_disk_published_at_one_place_for_long(node, epuck)
     assert goals.shape[0] > 0
     assert np.linalg.norm(goals - ghost, axis=1).min() >= epuck.min_goal_spacing - 2e-3
     assert p.runner.state == "finished"  # the step converged, held and the show ended
+
+
+def test_a_disk_inside_a_fresh_robot_is_moved_out_to_touching_distance(node, epuck):
+    """A body cannot stand inside another: a tracker disk that overlaps a fresh robot (but is
+    not on it: that is the robot itself) is avoided at touching distance along the same line
+    (campaign episode 218: a disk of stray blobs 18 mm into robot 8, 5 mm from a put-down robot;
+    left inside, NH-ORCA drove robot 8 out of it and into the put-down one)."""
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False)
+    p.on_poses(_poses(START, 1.0))
+    into = START[0, :2] + 0.072 * np.array([np.cos(1.72), np.sin(1.72)])
+    apart = [-0.3, 0.0]
+    p.on_obstacles(_disk([into, apart], 1.0))
+    positions, _, radii = p.moving_obstacles(1.0, p.fresh(1.0))
+    touching = START[0, :2] + (0.045 + epuck.radius) * np.array([np.cos(1.72), np.sin(1.72)])
+    np.testing.assert_allclose(positions, [touching, apart], atol=1e-12)
+    assert p.disks_moved_out == 1
+    # the tracker's message itself is not changed
+    np.testing.assert_allclose(p.obstacles.positions[0], into)
+
+
+@pytest.mark.parametrize(("beside", "inside"), [(1.1, 1.72), (-1.1, -1.72), (0.8, 1.6)])
+def test_a_robot_between_a_disk_inside_it_and_one_beside_it_touches_neither(
+    node, epuck, beside, inside
+):
+    """Robot 1 heads for its goal with a disk 5 mm to its front-left (a put-down robot) and a
+    disk 18 mm into it on its left, as in campaign episode 218 (without moving the one inside
+    out it touches the one beside by 3.7-12 mm)."""
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False, seed=1)
+    real = START[0, :2] + (2 * epuck.radius + 0.005) * np.array([np.cos(beside), np.sin(beside)])
+    stray = START[0, :2] + 0.072 * np.array([np.cos(inside), np.sin(inside)])
+    everyone = np.ones(len(IDS), bool)
+    path, _ = _closed_loop(
+        p, START.copy(), 60, seen=lambda t: everyone, obstacles=lambda t: np.array([real, stray])
+    )
+    gap = np.linalg.norm(path[:, 0, :2] - real, axis=1).min() - 2 * epuck.radius
+    assert gap >= 0.0, gap
+    assert p.disks_moved_out == 60
