@@ -177,6 +177,7 @@ class PlannerNode:
         self.obstacles_dropped = 0  # ticks whose newest obstacles were too old to use
         self.obstacles_behind = 0  # poses that came before the obstacles of their frame
         self.disks_moved_out = 0  # disk-ticks: a tracker disk inside a fresh robot moved out
+        self.disks_left_out = 0  # disk-ticks: one that fits nowhere beside the fresh robots
         self.last_stamp = 0.0
         self.first_stamp: float | None = None
         self.tick = 0
@@ -400,10 +401,9 @@ class PlannerNode:
             if keep.any():
                 kept = tuple(a[keep] for a in disks)
                 if fresh.any():
-                    kept = (self._out_of_bodies(kept[0], kept[2], self.poses[fresh, :2]),) + kept[
-                        1:
-                    ]
-                parts.append(kept)
+                    kept = self._out_of_bodies(kept, self.poses[fresh, :2])
+                if kept[0].shape[0]:
+                    parts.append(kept)
                 if self.remembered.shape[0] and keep[: self.remembered.shape[0]].any():
                     self.remembered_ticks += 1
         msg = self.external
@@ -422,29 +422,43 @@ class PlannerNode:
             return None
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
-    def _out_of_bodies(self, centres: np.ndarray, radii: np.ndarray, own: np.ndarray) -> np.ndarray:
-        """The tracker's disks, centres (k, 2) m and radii (k,) m, each moved out of the fresh
-        robot it overlaps most (positions own (j, 2) m) along their line of centres, to touching
-        distance: a body cannot stand inside another. A disk that overlaps a robot is a
-        detection displaced or made of stray blobs (campaign episode 218 at 8.4 s: a disk 18 mm
-        into a robot 5 mm from a put-down one); left inside, it asked NH-ORCA to leave it at once
-        at up to the overlap per tick, against the disk beside, and the robot drove into the
-        put-down one. At touching distance it still forbids every approach. Counted in
-        ``disks_moved_out`` (disk-ticks)."""
-        reach = radii[:, None] + self.robot.radius
-        delta = centres[:, None, :] - own[None, :, :]
-        dist = np.linalg.norm(delta, axis=2)
-        overlap = reach - dist
-        worst = np.argmax(overlap, axis=1)
-        rows = np.flatnonzero(overlap[np.arange(centres.shape[0]), worst] > 0.0)
-        if rows.size == 0:
-            return centres
-        j = worst[rows]
-        d = dist[rows, j]  # >= a robot radius: nearer disks were that robot itself
+    def _out_of_bodies(
+        self, disks: tuple[np.ndarray, np.ndarray, np.ndarray], own: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tracker's disks (centres (k, 2) m, velocities (k, 2) m/s, radii (k,) m) with none
+        inside a fresh robot (positions own (j, 2) m): a body cannot stand inside another.
+
+        A disk that overlaps a fresh robot is a displaced detection or one made of stray blobs
+        (campaign episode 218 at 8.4 s: a disk 18 mm into robot 8, 5 mm from a put-down robot;
+        left inside, it asked NH-ORCA to leave it at once, against the disk beside, and robot 8
+        drove into the put-down one). It is moved out of the robot it overlaps most along their
+        line of centres to touching distance, where it still forbids every approach, up to
+        ``_OUT_PASSES`` times (out of one robot into another). One that still overlaps a fresh
+        robot then fits nowhere beside them (the same episode at 9.0 s: 64 mm from one robot and
+        72 mm from the other) and is left out. Counted in ``disks_moved_out`` and
+        ``disks_left_out`` (disk-ticks)."""
+        centres, velocities, radii = disks
         out = centres.copy()
-        out[rows] = own[j] + delta[rows, j] * (reach[rows, 0] / d)[:, None]
-        self.disks_moved_out += int(rows.size)
-        return out
+        moved = np.zeros(out.shape[0], bool)
+        for _ in range(_OUT_PASSES):
+            reach = radii[:, None] + self.robot.radius
+            delta = out[:, None, :] - own[None, :, :]
+            dist = np.linalg.norm(delta, axis=2)
+            overlap = reach - dist
+            worst = np.argmax(overlap, axis=1)
+            rows = np.flatnonzero(overlap[np.arange(out.shape[0]), worst] > _OUT_TOLERANCE)
+            if rows.size == 0:
+                break
+            j = worst[rows]
+            # a disk on the robot (centres nearer than a robot radius) was that robot itself
+            d = np.maximum(dist[rows, j], 1e-9)
+            out[rows] = own[j] + delta[rows, j] * (reach[rows, 0] / d)[:, None]
+            moved[rows] = True
+        dist = np.linalg.norm(out[:, None, :] - own[None, :, :], axis=2)
+        fits = np.all(dist >= radii[:, None] + self.robot.radius - _OUT_TOLERANCE, axis=1)
+        self.disks_moved_out += int(np.count_nonzero(moved & fits))
+        self.disks_left_out += int(np.count_nonzero(~fits))
+        return out[fits], velocities[fits], radii[fits]
 
     def on_clock(self, msg: ClockMsg) -> None:
         self.gate.on_clock(msg)
@@ -677,6 +691,10 @@ class PlannerNode:
             step_name=r.step_name,
             message=message,
         )
+
+
+_OUT_PASSES = 3  # a tracker disk inside a fresh robot is moved out at most this many times
+_OUT_TOLERANCE = 1e-4  # m: overlaps below this are touching (the moved disks' round-off)
 
 
 def _far_from(points: np.ndarray, others: np.ndarray, within: float) -> np.ndarray:

@@ -483,9 +483,43 @@ def test_a_disk_inside_a_fresh_robot_is_moved_out_to_touching_distance(node, epu
     positions, _, radii = p.moving_obstacles(1.0, p.fresh(1.0))
     touching = START[0, :2] + (0.045 + epuck.radius) * np.array([np.cos(1.72), np.sin(1.72)])
     np.testing.assert_allclose(positions, [touching, apart], atol=1e-12)
-    assert p.disks_moved_out == 1
+    assert p.disks_moved_out == 1 and p.disks_left_out == 0
     # the tracker's message itself is not changed
     np.testing.assert_allclose(p.obstacles.positions[0], into)
+
+
+def test_a_disk_inside_two_fresh_robots_is_moved_beside_both_or_left_out(node, epuck):
+    """Campaign episode 218 at 9.0 s: a disk of stray blobs 64 mm from one robot and 72 mm
+    from the other (a body needs 90 mm from each): moved out of one it is inside the other.
+    Moved out in turn, it ends touching both; inside three robots packed in a triangle there is
+    no room near, and it is left out."""
+    r = epuck.radius
+    poses = START.copy()
+    poses[1, :2] = poses[0, :2] + [2 * r + 0.0005, 0.0]  # robots 1 and 2 0.5 mm apart
+    p = PlannerNode(node, epuck, IDS, show=_show(), lockstep=False)
+    p.on_poses(_poses(poses, 1.0))
+    stray = poses[0, :2] + [0.0452, 0.0515]  # 68.5 mm from both
+    p.on_obstacles(_disk([stray], 1.0))
+    positions, _, _ = p.moving_obstacles(1.0, p.fresh(1.0))
+    gaps = np.linalg.norm(positions[0] - poses[:2, :2], axis=1) - 0.045 - r
+    assert np.all(gaps >= -1e-4) and np.all(gaps < 0.01), gaps
+    assert p.disks_moved_out == 1 and p.disks_left_out == 0
+    # robot 4 closes a triangle with robots 1 and 2: a disk at its centre is inside all three
+    poses[3, :2] = poses[0, :2] + [r + 0.00025, -(2 * r + 0.0005) * np.sqrt(3) / 2]
+    node2 = Node("planner2", node.session, keys("unit2"))
+    try:
+        p2 = PlannerNode(node2, epuck, IDS, show=_show(), lockstep=False)
+    finally:
+        node2.close()
+    p2.on_poses(_poses(poses, 1.0))
+    centre = poses[[0, 1, 3], :2].mean(axis=0)
+    beside = poses[0, :2] + [-0.2, 0.0]
+    p2.on_obstacles(_disk([centre, beside], 1.0))
+    positions, _, radii = p2.moving_obstacles(1.0, p2.fresh(1.0))
+    gaps = np.linalg.norm(positions[:, None] - poses[None, :, :2], axis=2) - 0.045 - r
+    assert gaps.min() >= -1e-4, gaps  # no disk inside any robot
+    np.testing.assert_allclose(positions[-1], beside)  # the one clear of them unchanged
+    assert p2.disks_moved_out + p2.disks_left_out == 1
 
 
 @pytest.mark.parametrize(("beside", "inside"), [(1.1, 1.72), (-1.1, -1.72), (0.8, 1.6)])
