@@ -20,7 +20,9 @@ its age (a robot without an ID is commanded nothing: it stays where it was seen)
 disk of an earlier message that is gone from the newer ones without being explained: it is
 remembered where it was last seen until a robot is detected (locked, valid, age 0) within
 ``EXPLAINED_WITHIN`` of it (no other robot fits there: that robot was it, or it is gone) or a
-new anonymous disk within a robot radius replaces it. The external obstacles (``obstacles``:
+new anonymous disk within a robot radius replaces it. A disk inside a fresh robot's body is
+moved out of it to touching distance, or left out if it fits nowhere beside the fresh robots
+(:meth:`PlannerNode._out_of_bodies`). The external obstacles (``obstacles``:
 motion capture, intruders) move: their newest message is used while it is at most
 ``obstacle_max_age`` (0.5 s) older than the tick.
 
