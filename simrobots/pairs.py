@@ -59,6 +59,8 @@ def _pairs_within(xy, reach, out):
         h *= 2.0
         nx = int((xmax - xmin) / h) + 1
         ny = int((ymax - ymin) / h) + 1
+    # robots by cell, a counting sort (as planner.orca_kernel.neighbour_table's: simrobots does
+    # not depend on the planner)
     cell = np.full(n, -1, np.int64)
     start = np.zeros(nx * ny + 1, np.int64)
     for i in range(n):
@@ -79,23 +81,12 @@ def _pairs_within(xy, reach, out):
     capacity = out.shape[0]
     found = 0
     # the cell itself (pairs s < t within it), then E, NE, N, NW: each neighbour pair once
-    off_x = (1, 1, 0, -1)
-    off_y = (0, 1, 1, 1)
+    off_x = (0, 1, 1, 0, -1)
+    off_y = (0, 0, 1, 1, 1)
     for cy in range(ny):
         for cx in range(nx):
             c = cy * nx + cx
-            for s in range(start[c], start[c + 1]):
-                i = items[s]
-                for t in range(s + 1, start[c + 1]):
-                    j = items[t]
-                    dx = xy[i, 0] - xy[j, 0]
-                    dy = xy[i, 1] - xy[j, 1]
-                    if dx * dx + dy * dy <= reach_sq:
-                        if found < capacity:
-                            out[found, 0] = min(i, j)
-                            out[found, 1] = max(i, j)
-                        found += 1
-            for q in range(4):
+            for q in range(5):
                 gx = cx + off_x[q]
                 gy = cy + off_y[q]
                 if gx < 0 or gx >= nx or gy >= ny:
@@ -103,7 +94,7 @@ def _pairs_within(xy, reach, out):
                 d = gy * nx + gx
                 for s in range(start[c], start[c + 1]):
                     i = items[s]
-                    for t in range(start[d], start[d + 1]):
+                    for t in range(s + 1 if q == 0 else start[d], start[d + 1]):
                         j = items[t]
                         dx = xy[i, 0] - xy[j, 0]
                         dy = xy[i, 1] - xy[j, 1]

@@ -442,8 +442,8 @@ class PlannerNode:
         centres, velocities, radii = disks
         out = centres.copy()
         moved = np.zeros(out.shape[0], bool)
+        reach = radii[:, None] + self.robot.radius  # (k, 1) m, centre distance at touching
         for _ in range(_OUT_PASSES):
-            reach = radii[:, None] + self.robot.radius
             delta = out[:, None, :] - own[None, :, :]
             dist = np.linalg.norm(delta, axis=2)
             overlap = reach - dist
@@ -457,7 +457,7 @@ class PlannerNode:
             out[rows] = own[j] + delta[rows, j] * (reach[rows, 0] / d)[:, None]
             moved[rows] = True
         dist = np.linalg.norm(out[:, None, :] - own[None, :, :], axis=2)
-        fits = np.all(dist >= radii[:, None] + self.robot.radius - _OUT_TOLERANCE, axis=1)
+        fits = np.all(dist >= reach - _OUT_TOLERANCE, axis=1)
         self.disks_moved_out += int(np.count_nonzero(moved & fits))
         self.disks_left_out += int(np.count_nonzero(~fits))
         return out[fits], velocities[fits], radii[fits]
