@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 
@@ -68,7 +71,10 @@ def perturb_preferred(
     angle = 2.0 * np.pi * draws[:, 0]
     speed = np.hypot(pref[:, 0], pref[:, 1])
     size = magnitude * draws[:, 1] * np.minimum(1.0, speed / vp)
-    return pref + size[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+    out = pref.copy()  # the same sums as pref + size (cos, sin), without an (n, 2) stack
+    out[:, 0] += size * np.cos(angle)
+    out[:, 1] += size * np.sin(angle)
+    return out
 
 
 # ----------------------------------------------------------------------------- at rest
@@ -202,9 +208,7 @@ def settle_controls(
     bool, who may drive backwards. orientation_time T_o s, angular_limit w_lim rad/s,
     speed_limit v_lim m/s, wheel_base lw m. Returns new arrays (v (n,), w (n,), backward (n,) bool).
     """
-    from planner.tracking import tracking_error, wrap_angle
-
-    vh = np.asarray(holonomic, np.float64).reshape(-1, 2)
+    vh = np.ascontiguousarray(np.asarray(holonomic, np.float64).reshape(-1, 2))
     n = vh.shape[0]
     v_out = np.array(v, np.float64, copy=True).reshape(n)
     w_out = np.array(w, np.float64, copy=True).reshape(n)
@@ -212,39 +216,87 @@ def settle_controls(
     sel = np.flatnonzero(np.asarray(settle, bool).reshape(n))
     if sel.size == 0:
         return v_out, w_out, back_out
-    prev = np.zeros(n, bool) if backward is None else np.asarray(backward, bool).reshape(n)
-    may = np.ones(n, bool) if reverse is None else np.asarray(reverse, bool).reshape(n)
-    speed = np.hypot(vh[sel, 0], vh[sel, 1])
-    moving = speed > 1e-12
-    ahead = wrap_angle(np.arctan2(vh[sel, 1], vh[sel, 0]) - np.asarray(heading, np.float64)[sel])
-    ahead = np.where(moving, ahead, 0.0)
-    behind = wrap_angle(ahead - np.pi)
-    was = prev[sel]
-    margin = SETTLE_DIRECTION_HYSTERESIS
-    back = np.where(
-        was, np.abs(behind) <= np.abs(ahead) + margin, np.abs(behind) + margin < np.abs(ahead)
-    )
-    back &= moving & may[sel]
-    theta = np.where(back, behind, ahead)
-    w0 = np.sign(theta) * np.minimum(np.abs(theta) / orientation_time, angular_limit)
-    align = np.maximum(orientation_time, np.abs(theta) / angular_limit)  # T, s
-    e0 = speed * align * np.abs(np.sin(0.5 * theta))  # m, the nominal tracking error
-    bound = np.asarray(eps, np.float64).reshape(n)[sel]
+    bound = np.ascontiguousarray(np.asarray(eps, np.float64).reshape(n))
     spend = bound
     if budget is not None:
-        spend = np.minimum(np.broadcast_to(np.asarray(budget, np.float64), (n,))[sel], bound)
-    k = np.minimum(np.where(spend > 0.0, e0 / np.where(spend > 0.0, spend, 1.0), 1.0), 1.0)
-    w_new = k * w0
-    h = 0.5 * np.abs(theta)
-    ratio = np.where(h < 1e-6, 1.0, h / np.tan(np.where(h < 1e-6, 1.0, h)))
-    v_cap = np.maximum(speed_limit - np.abs(w_new) * 0.5 * wheel_base, 0.0)
-    v_new = np.minimum(speed * np.maximum(ratio, 0.0), v_cap)
-    err = tracking_error(speed, theta, v_new, w_new, orientation_time)
-    ok = (bound > 0.0) & (err <= bound * (1.0 + 1e-9))
-    v_out[sel[ok]] = np.where(back[ok], -v_new[ok], v_new[ok])
-    w_out[sel[ok]] = w_new[ok]
-    back_out[sel[ok]] = back[ok]
+        spend = np.minimum(np.broadcast_to(np.asarray(budget, np.float64), (n,)), bound)
+    _settle_kernel(
+        vh,
+        np.ascontiguousarray(np.asarray(heading, np.float64).reshape(n)),
+        bound,
+        np.ascontiguousarray(spend),
+        sel,
+        np.zeros(n, bool) if backward is None else np.ascontiguousarray(backward, bool).reshape(n),
+        np.ones(n, bool) if reverse is None else np.ascontiguousarray(reverse, bool).reshape(n),
+        float(orientation_time),
+        float(angular_limit),
+        float(speed_limit),
+        float(wheel_base),
+        v_out,
+        w_out,
+        back_out,
+    )
     return v_out, w_out, back_out
+
+
+@numba.njit(cache=True, inline="always")
+def _wrap(a: float) -> float:
+    """planner.tracking.wrap_angle of one angle: (-pi, pi]."""
+    w = (a + math.pi) % (2.0 * math.pi) - math.pi
+    return math.pi if w == -math.pi else w
+
+
+@numba.njit(cache=True, inline="always")
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@numba.njit(cache=True)
+def _settle_kernel(
+    vh, heading, bound, spend, sel, prev, may, t_o, w_lim, v_lim, wheel_base, v_out, w_out, back_out
+):
+    """settle_controls robot by robot (one pass, no (n,) temporaries: 8 ms of numpy at 10,000
+    robots before). The error check is planner.tracking.tracking_error written for one robot;
+    tests/planner/test_at_rest.py holds the array version against it."""
+    for i in sel:
+        speed = math.sqrt(vh[i, 0] * vh[i, 0] + vh[i, 1] * vh[i, 1])  # hypot: 40 ns a call
+        moving = speed > 1e-12
+        ahead = _wrap(math.atan2(vh[i, 1], vh[i, 0]) - heading[i]) if moving else 0.0
+        behind = _wrap(ahead - math.pi)
+        if prev[i]:
+            back = abs(behind) <= abs(ahead) + SETTLE_DIRECTION_HYSTERESIS
+        else:
+            back = abs(behind) + SETTLE_DIRECTION_HYSTERESIS < abs(ahead)
+        back = back and moving and may[i]
+        theta = behind if back else ahead
+        w0 = _sign(theta) * min(abs(theta) / t_o, w_lim)
+        align = max(t_o, abs(theta) / w_lim)  # T, s
+        # every trigonometric term from the half angle's sine and cosine (two libm calls, not
+        # seven: scalar libm, 30-70 ns a call, is where the kernel's time goes)
+        sh = math.sin(0.5 * theta)
+        ch = math.cos(0.5 * theta)
+        e0 = speed * align * abs(sh)  # m, the nominal tracking error
+        k = min(e0 / spend[i], 1.0) if spend[i] > 0.0 else 1.0
+        w_new = k * w0
+        h = 0.5 * abs(theta)
+        ratio = 1.0 if h < 1e-6 else h * ch / abs(sh)  # (theta/2) / tan(theta/2)
+        v_cap = max(v_lim - abs(w_new) * 0.5 * wheel_base, 0.0)
+        v_new = min(speed * max(ratio, 0.0), v_cap)
+        # tracking_error(speed, theta, v_new, w_new, t_o)
+        if theta == 0.0:
+            t_a = t_o
+        elif w_new == 0.0 or _sign(w_new) != _sign(theta):
+            continue  # never aligns: the nominal controls stay
+        else:
+            t_a = abs(theta) / abs(w_new)
+        sinc = 1.0 - h * h / 6.0 if h < 1e-6 else abs(sh) / h
+        chord = v_new * t_a * sinc
+        ex = speed * t_a * (1.0 - 2.0 * sh * sh) - chord * ch
+        ey = speed * t_a * (2.0 * sh * ch) - chord * sh
+        if bound[i] > 0.0 and math.sqrt(ex * ex + ey * ey) <= bound[i] * (1.0 + 1e-9):
+            v_out[i] = -v_new if back else v_new
+            w_out[i] = w_new
+            back_out[i] = back
 
 
 def feed_forward(preferred: np.ndarray, goal_velocity: np.ndarray, *, vmax: float) -> np.ndarray:

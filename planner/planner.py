@@ -121,7 +121,8 @@ class Planner:
         self.reassignments = 0  # goal changes of robots between consecutive ticks
         self.assigner = WarmAssignment()  # eq. 4 every tick, warm-started from the last one
         self.stopped = False
-        self._goals_for: tuple[int, ...] | None = None  # active set the goals were made for
+        self._goals_for: np.ndarray | None = None  # (n,) bool, the active set of the goals
+        self._leds_for: tuple[Goals, np.ndarray] | None = None
         self.hold = GoalHold()  # robots at rest on their goals: v_pref = 0 (still yield)
         # robots at rest step aside for a blocked neighbour (planner.yielding)
         self.clearing = np.zeros(0, dtype=bool)  # robots clearing a moving obstacle's way
@@ -219,7 +220,7 @@ class Planner:
         if self.ids is None or self.ids.shape[0] != n:
             self.ids = np.arange(n, dtype=np.int64)
         active = np.ones(n, bool) if active is None else np.asarray(active, bool).copy()
-        active &= np.all(np.isfinite(poses), axis=1)
+        active &= _finite_rows(poses)
         if self.failures is not None:
             known = self._last_v is not None and self._last_v.shape[0] == n
             last_v = self._last_v if known else np.zeros(n)
@@ -234,8 +235,9 @@ class Planner:
         self.velocities[~drive] = 0.0
         self.active = active
 
-        positions = np.where(np.isfinite(poses[:, :2]), poses[:, :2], 0.0)
-        self._known = np.all(np.isfinite(poses[:, :2]), axis=1)
+        self._known = _finite_rows(poses[:, :2])
+        positions = poses[:, :2].copy()
+        positions[~self._known] = 0.0  # a row is finite or not as a whole (no pose at all)
         goal_pos = np.full((n, 2), np.nan)
         goal_index = np.full(n, -1, dtype=np.int64)
         leds = np.zeros((n, 3, 3, 3), dtype=np.uint8)
@@ -244,7 +246,7 @@ class Planner:
         if self.patterns and not self.stopped and active.any():
             self._ensure_goals(positions, active, keep_clear)
             assert self.goals is not None
-            act = np.flatnonzero(active)
+            act = _rows(active)
             moved = None if goal_motion is None else goal_motion(self.goals, stamp)
             self.goal_positions = self.goals.positions if moved is None else moved[0]
             sel = self.assigner.solve(positions[act], self.goal_positions)
@@ -253,20 +255,22 @@ class Planner:
             if moved is not None:
                 goal_vel = np.zeros((n, 2))
                 goal_vel[act] = moved[1][sel]
-            leds[act] = self.goals.colors[sel][:, None, None, :]
             prev = self.assignment
             self.reassignments += int(np.count_nonzero((prev[act] >= 0) & (prev[act] != sel)))
         self.assignment = goal_index
+        if self.goals is not None:
+            leds = self._led_rows()[goal_index].reshape(n, 3, 3, 3)  # -1: the dark last row
 
         has_goal = goal_index >= 0
+        hg = _rows(has_goal)
         if obstacles is None:
             self._route_round_standing(positions[~active & self._known])
         preferred = np.zeros((n, 2))
         if has_goal.any() and self._paths is not None and obstacles is None:
             table = self._path_table()
-            preferred[has_goal] = table.preferred_velocity(
-                positions[has_goal],
-                goal_index[has_goal],
+            preferred[hg] = table.preferred_velocity(
+                positions[hg],
+                goal_index[hg],
                 vp=self.robot.preferred_speed,
                 ka=self.robot.slowdown_distance,
             )
@@ -274,20 +278,20 @@ class Planner:
                 # a goal inside the inflated obstacles (beside a standing robot, at the mouth
                 # of a gap NH-ORCA closes) is its exit point: the robot is led there, and
                 # arrives, holds and converges there rather than short of the goal
-                goal_pos[has_goal] = table.targets[goal_index[has_goal]]
+                goal_pos[hg] = table.targets[goal_index[hg]]
         elif has_goal.any():
-            preferred[has_goal] = preferred_velocity(
-                positions[has_goal],
-                goal_pos[has_goal],
+            preferred[hg] = preferred_velocity(
+                positions[hg],
+                goal_pos[hg],
                 vp=self.robot.preferred_speed,
                 ka=self.robot.slowdown_distance,
             )
         if goal_vel is not None and has_goal.any():  # moving goals (docs/architecture.md s. 12)
-            preferred[has_goal] = feed_forward(
-                preferred[has_goal], goal_vel[has_goal], vmax=self.robot.linear_speed_limit
+            preferred[hg] = feed_forward(
+                preferred[hg], goal_vel[hg], vmax=self.robot.linear_speed_limit
             )
-        distance = np.full(n, np.nan)
-        distance[has_goal] = np.linalg.norm(goal_pos[has_goal] - positions[has_goal], axis=1)
+        to_goal = goal_pos - positions  # NaN without a goal
+        distance = np.hypot(to_goal[:, 0], to_goal[:, 1])
         # at rest on its goal a robot prefers to stand still; NH-ORCA may still move it. A goal
         # that moves (an animated step) is never rested on: its velocity is fed forward.
         holding = self.hold.update(distance, goal_index)
@@ -295,7 +299,7 @@ class Planner:
             holding &= np.hypot(goal_vel[:, 0], goal_vel[:, 1]) == 0.0
         # Robots with no pose at all (never seen) cannot be avoided where they are unknown;
         # the rest, controlled or not, go into NH-ORCA, the uncontrolled ones as static.
-        known = np.all(np.isfinite(poses), axis=1)
+        known = _finite_rows(poses)
         v = np.zeros(n)
         w = np.zeros(n)
         holonomic = np.zeros((n, 2))
@@ -333,25 +337,26 @@ class Planner:
                 magnitude=self.v_pref_perturbation,
             )
         if known.any():
+            kn = _rows(known)
             result = nh_orca(
-                poses[known],
-                self.velocities[known],
-                perturbed[known],
+                poses[kn],
+                self.velocities[kn],
+                perturbed[kn],
                 self.robot,
                 dt=self.robot.control_period,
-                static=~drive[known],
+                static=~drive[kn],
                 obstacles=self.obstacles if obstacles is None else obstacles,
                 moving=moving,
-                settle=(distance < SETTLE_DISTANCE)[known],  # NaN (no goal) compares False
-                backward=self.backward[known],
+                settle=(distance < SETTLE_DISTANCE)[kn],  # NaN (no goal) compares False
+                backward=self.backward[kn],
                 smooth_turns=True,  # no turn-rate chatter on heading noise (docs/control.md)
             )
             self.backward[:] = False
-            self.backward[known] = result.backward
-            v[known] = result.v
-            w[known] = result.w
-            holonomic[known] = result.holonomic
-            eps[known] = result.eps
+            self.backward[kn] = result.backward
+            v[kn] = result.v
+            w[kn] = result.w
+            holonomic[kn] = result.holonomic
+            eps[kn] = result.eps
         v[~drive] = 0.0
         w[~drive] = 0.0
         holonomic[~drive] = 0.0
@@ -412,6 +417,18 @@ class Planner:
             self._goal_paths = (self.goals, self._paths.for_goals(self.goals.positions))
         return self._goal_paths[1]
 
+    def _led_rows(self) -> np.ndarray:
+        """(m + 1, 27) uint8: the 3x3 RGB LEDs of goal j's pattern colour in row j, all dark
+        in the last row (goal index -1). Made once per set of goals: a (n, 3, 3, 3) broadcast
+        write was 2 ms a tick at 10,000 robots, a row gather is a tenth of that."""
+        assert self.goals is not None
+        if self._leds_for is None or self._leds_for[0] is not self.goals:
+            colors = np.asarray(self.goals.colors, np.uint8).reshape(-1, 3)
+            rows = np.zeros((colors.shape[0] + 1, 27), np.uint8)
+            rows[:-1] = np.tile(colors, 9)
+            self._leds_for = (self.goals, rows)
+        return self._leds_for[1]
+
     def _ensure_goals(
         self, positions: np.ndarray, active: np.ndarray, keep_clear: np.ndarray | None = None
     ) -> None:
@@ -419,14 +436,14 @@ class Planner:
         and of ``keep_clear`` (k, 2) m. Between regenerations an inactive robot's pose can still
         move (the tracker coasts a lost track on) and a coast path can grow: goals that come
         closer than the spacing to any of them, by more than 1 mm, are pushed clear again."""
-        key = tuple(np.flatnonzero(active).tolist())
+        key = np.array(active, bool)
         # robots never seen have no pose (positions holds 0 for them): nothing to clear or draw
         static = positions[~active & self._known]
         clear = static[:, :2]
         if keep_clear is not None:
             clear = np.vstack([clear, np.asarray(keep_clear, np.float64).reshape(-1, 2)])
         spacing = self.robot.min_goal_spacing
-        if self.goals is not None and key == self._goals_for:
+        if self.goals is not None and _same_set(key, self._goals_for):
             if clear.shape[0] and _closest(self.goals.positions, clear) < spacing - 1e-3:
                 self.goals = Goals(
                     _clear_of(self.goals.positions, clear, spacing),
@@ -435,7 +452,7 @@ class Planner:
                     self.goals.spacing,
                 )
             return
-        n_active = len(key)
+        n_active = int(np.count_nonzero(key))
         inside = self._static_in_patterns(static)
         # Robots that died inside a pattern take part in drawing it: make goals for them too,
         # hand them the goals nearest to where they stand, and give the rest to the others.
@@ -562,3 +579,23 @@ def _push_out(goals: np.ndarray, obstacles: np.ndarray, clearance: float) -> np.
     out = out.copy()
     out[gi] = obstacles[oi] + delta[gi, oi] / d[:, None] * clearance
     return out
+
+
+def _finite_rows(a: np.ndarray) -> np.ndarray:
+    """(n,) bool: every entry of row i of a (n, k) is finite (np.all(..., axis=1) reduces
+    over the short axis at 80 ns a row: 0.8 ms a call at 10,000 robots)."""
+    ok = np.isfinite(a[:, 0])
+    for k in range(1, a.shape[1]):
+        ok &= np.isfinite(a[:, k])
+    return ok
+
+
+def _rows(mask: np.ndarray) -> slice | np.ndarray:
+    """The rows a (n,) bool mask selects, as an index: the whole slice when it selects every
+    row (the usual tick: then a[rows] is a view, not a copy), else their indices."""
+    return slice(None) if mask.all() else np.flatnonzero(mask)
+
+
+def _same_set(active: np.ndarray, before: np.ndarray | None) -> bool:
+    """The same (n,) bool active set as the goals were made for."""
+    return before is not None and before.shape == active.shape and np.array_equal(before, active)

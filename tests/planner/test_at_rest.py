@@ -12,6 +12,7 @@ from planner.control import (
     HOLD_ENTER_DISTANCE,
     HOLD_EXIT_DISTANCE,
     HOLD_RELEASE_TICKS,
+    SETTLE_DIRECTION_HYSTERESIS,
     SETTLE_DISTANCE,
     GoalHold,
     preferred_velocity,
@@ -166,6 +167,74 @@ def test_settling_law_keeps_the_tracking_error_within_eps(epuck):
     np.testing.assert_array_equal(v2, v0)
     np.testing.assert_array_equal(w2, w0)
     assert not b2.any()
+
+
+def _settle_arrays(vh, heading, eps, v, w, settle, *, backward, budget, reverse, **laws):
+    """The settling law written over arrays with planner.tracking's functions (the planner's
+    version before its numba kernel): the oracle the kernel is held to."""
+    t_o, w_lim = laws["orientation_time"], laws["angular_limit"]
+    n = vh.shape[0]
+    v_out, w_out, back_out = v.copy(), w.copy(), np.zeros(n, bool)
+    sel = np.flatnonzero(settle)
+    speed = np.hypot(vh[sel, 0], vh[sel, 1])
+    moving = speed > 1e-12
+    ahead = np.where(moving, wrap_angle(np.arctan2(vh[sel, 1], vh[sel, 0]) - heading[sel]), 0.0)
+    behind = wrap_angle(ahead - np.pi)
+    margin = SETTLE_DIRECTION_HYSTERESIS
+    back = np.where(
+        backward[sel],
+        np.abs(behind) <= np.abs(ahead) + margin,
+        np.abs(behind) + margin < np.abs(ahead),
+    )
+    back &= moving & reverse[sel]
+    theta = np.where(back, behind, ahead)
+    w0 = np.sign(theta) * np.minimum(np.abs(theta) / t_o, w_lim)
+    e0 = speed * np.maximum(t_o, np.abs(theta) / w_lim) * np.abs(np.sin(0.5 * theta))
+    bound = eps[sel]
+    spend = np.minimum(budget[sel], bound)
+    k = np.minimum(np.where(spend > 0.0, e0 / np.where(spend > 0.0, spend, 1.0), 1.0), 1.0)
+    w_new = k * w0
+    h = 0.5 * np.abs(theta)
+    ratio = np.where(h < 1e-6, 1.0, h / np.tan(np.where(h < 1e-6, 1.0, h)))
+    v_cap = np.maximum(laws["speed_limit"] - np.abs(w_new) * 0.5 * laws["wheel_base"], 0.0)
+    v_new = np.minimum(speed * np.maximum(ratio, 0.0), v_cap)
+    err = tracking_error(speed, theta, v_new, w_new, t_o)
+    ok = (bound > 0.0) & (err <= bound * (1.0 + 1e-9))
+    v_out[sel[ok]] = np.where(back[ok], -v_new[ok], v_new[ok])
+    w_out[sel[ok]] = w_new[ok]
+    back_out[sel[ok]] = back[ok]
+    return v_out, w_out, back_out
+
+
+def test_settling_kernel_equals_the_array_law(epuck):
+    """The numba kernel gives the array law's controls on 50,000 random robots (speeds from
+    0 to 4 cm/s over three decades, every heading error, exact zeros, eps 0 to eps_max, half
+    of them may reverse): the same directions and the same v, w to round-off."""
+    from planner.tracking import controls
+
+    rng = np.random.default_rng(11)
+    m = 50000
+    speed = rng.uniform(0.0, 0.04, m) * rng.choice([1.0, 0.1, 0.01, 0.0], m)
+    ang = rng.uniform(-np.pi, np.pi, m)
+    vh = speed[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    heading = np.where(rng.random(m) < 0.05, ang, rng.uniform(-4.0, 4.0, m))  # 5 %: aligned
+    eps = rng.uniform(0.0, epuck.max_tracking_error, m) * (rng.random(m) > 0.02)
+    v0, w0 = controls(vh, heading, epuck)
+    settle = rng.random(m) < 0.9
+    args = dict(
+        backward=rng.random(m) < 0.5,
+        budget=np.minimum(eps, rng.choice([0.002, 0.01], m)),
+        reverse=rng.random(m) < 0.5,
+        **_laws(epuck),
+    )
+    v, w, back = settle_controls(vh, heading, eps, v0, w0, settle, **args)
+    v_ref, w_ref, back_ref = _settle_arrays(vh, heading, eps, v0, w0, settle, **args)
+    np.testing.assert_array_equal(back, back_ref)
+    np.testing.assert_allclose(v, v_ref, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(w, w_ref, rtol=1e-12, atol=1e-15)
+    changed = (v != v0) | (w != w0)
+    assert 0.3 < changed.mean() < 0.9  # the law acts on most robots, not all (eps 0, unsettled)
+    assert back.sum() > 0.1 * m
 
 
 def test_settling_small_velocity_behind_backs_up_without_turning(epuck):
