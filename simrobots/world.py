@@ -8,6 +8,7 @@ unicycle arc over each sub-step and counts every contact (centre distance < r_i 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -324,6 +325,32 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return np.pi - np.mod(np.pi - np.asarray(a), 2.0 * np.pi)
 
 
+@numba.njit(cache=True)
+def _accept_free(placed, count, limit, cand, clearance):
+    """Offer the candidates (c, 2) m in order: one at least ``clearance`` m from the first
+    ``count`` rows of placed (and from every one accepted before it) becomes the next row,
+    until ``limit`` rows. Returns the new count. The distance is np.linalg.norm's
+    sqrt(dx^2 + dy^2), so the accepted set is the one the first sequential version drew (a
+    loop in Python with a vstack per accepted robot: 12 s for 10,000 robots)."""
+    for c in range(cand.shape[0]):
+        if count >= limit:
+            break
+        x = cand[c, 0]
+        y = cand[c, 1]
+        free = True
+        for k in range(count):
+            dx = placed[k, 0] - x
+            dy = placed[k, 1] - y
+            if not math.sqrt(dx * dx + dy * dy) >= clearance:  # NaN rejects, as np.min did
+                free = False
+                break
+        if free:
+            placed[count, 0] = x
+            placed[count, 1] = y
+            count += 1
+    return count
+
+
 def random_free_poses(
     n: int,
     half_extent: np.ndarray,
@@ -341,18 +368,18 @@ def random_free_poses(
     """
     lo = -np.asarray(half_extent, np.float64) + margin
     hi = np.asarray(half_extent, np.float64) - margin
-    placed = np.empty((0, 2)) if occupied is None else np.asarray(occupied, np.float64)
-    fixed = placed.shape[0]
+    occ = np.empty((0, 2)) if occupied is None else np.asarray(occupied, np.float64).reshape(-1, 2)
+    fixed = occ.shape[0]
+    placed = np.empty((fixed + n, 2))
+    placed[:fixed] = occ
+    count = fixed
     for _ in range(max_tries):
-        need = n - (placed.shape[0] - fixed)
+        need = n - (count - fixed)
         if need <= 0:
             break
         cand = rng.uniform(lo, hi, size=(4 * need + 8, 2))
-        for c in cand:  # small sequential pass; start-up only, not a control path
-            if placed.shape[0] - fixed >= n:
-                break
-            if placed.shape[0] == 0 or np.min(np.linalg.norm(placed - c, axis=1)) >= clearance:
-                placed = np.vstack([placed, c])
+        count = _accept_free(placed, count, fixed + n, cand, float(clearance))
+    placed = placed[:count]
     if placed.shape[0] - fixed < n:
         raise ValueError(
             f"cannot place {n} robots {clearance:.3f} m apart in an arena of "

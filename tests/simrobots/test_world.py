@@ -84,6 +84,44 @@ def test_random_free_poses_clearance():
         random_free_poses(500, np.array([0.5, 0.5]), 0.12, rng, max_tries=5)
 
 
+def _free_poses_by_loop(n, half_extent, clearance, rng, *, occupied=None, margin=0.0):
+    """The sampler as first written (one candidate at a time in Python): the draws the
+    campaigns' episodes were defined with, which the kernel must reproduce exactly."""
+    lo, hi = -half_extent + margin, half_extent - margin
+    placed = np.empty((0, 2)) if occupied is None else np.asarray(occupied, np.float64)
+    fixed = placed.shape[0]
+    for _ in range(200):
+        need = n - (placed.shape[0] - fixed)
+        if need <= 0:
+            break
+        for c in rng.uniform(lo, hi, size=(4 * need + 8, 2)):
+            if placed.shape[0] - fixed >= n:
+                break
+            if placed.shape[0] == 0 or np.min(np.linalg.norm(placed - c, axis=1)) >= clearance:
+                placed = np.vstack([placed, c])
+    return np.column_stack([placed[fixed:], rng.uniform(-np.pi, np.pi, size=n)])
+
+
+def test_random_free_poses_draws_what_the_loop_drew():
+    """Same seed, same poses as the one-at-a-time loop, with and without occupied places
+    (a NaN place rejects every candidate near nothing, as np.min's NaN did)."""
+    half = np.array([0.75, 0.75])
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        n = int(rng.integers(1, 40))
+        clearance = float(rng.choice([0.1, 0.12, 0.15]))
+        occupied = rng.uniform(-0.7, 0.7, (int(rng.integers(0, 15)), 2)) if seed % 2 else None
+        got = random_free_poses(
+            n, half, clearance, np.random.default_rng(seed + 100), occupied=occupied, margin=0.09
+        )
+        want = _free_poses_by_loop(
+            n, half, clearance, np.random.default_rng(seed + 100), occupied=occupied, margin=0.09
+        )
+        np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match="cannot place 3 robots"):
+        random_free_poses(3, half, 0.1, np.random.default_rng(0), occupied=np.full((1, 2), np.nan))
+
+
 def test_wrap_angle():
     np.testing.assert_allclose(
         wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi, 0.1])), [np.pi, np.pi, np.pi, 0.1]
