@@ -12,7 +12,13 @@ position leaves ``min_travel`` of where it failed, is controllable again. A robo
 turn on the spot is judged by its heading: commanded |w| >= ``min_turn_rate`` (1 rad/s) for
 ``window`` on end while its tracked heading turned less than ``min_turn`` in all is failed too
 (a stalled robot facing away from its goal is commanded to turn, v ~ 0, and would otherwise
-never be declared: campaign default seed 0 episode 32 stood 25 s so, its step stuck).
+never be declared: campaign default seed 0 episode 32 stood 25 s so, its step stuck). And a
+robot commanded more slowly than ``min_speed`` is judged by where the commands should have taken
+it: commanded |v| >= ``creep_speed`` (4 mm/s) on end, the commanded displacement (the sum of
+v dt along its tracked heading, so commands back and forth cancel) reaching ``creep_travel``
+(5 cm) while its tracked position moved less than ``min_travel`` is failed too (a robot that
+fails 11 mm from its goal is commanded eq. 5's 13 mm/s and would otherwise never be declared:
+campaign default seed 0 episode 231 stood so for 22 s, its step stuck).
 
 The loss rule (:class:`LostRobots`): a robot not detected for more than ``lost_goal_after``
 (1 s) of stamp time loses its goal (the planner treats it as inactive: goals regenerated for
@@ -45,6 +51,9 @@ MIN_SPEED = 0.02  # m/s: a command that should move a robot
 WINDOW = 1.0  # s of such commands ...
 MIN_TRAVEL = 0.01  # m ... over which a working robot moves at least this far
 MIN_TURN_RATE = 1.0  # rad/s: a turn command that should visibly turn a robot within WINDOW
+CREEP_SPEED = 0.004  # m/s: slower commands than MIN_SPEED still move a working robot ...
+CREEP_TRAVEL = 0.05  # m: ... which covers more than MIN_TRAVEL of this commanded displacement
+CREEP_GAP = 0.5  # s: a longer gap between ticks breaks a stretch (no evidence across it)
 STALE_AFTER = 0.25  # s: a robot not detected for longer stands still, keeping its goal
 LOST_GOAL_AFTER = 1.0  # s: a robot not detected for longer loses its goal
 SEARCH_REST = 1.0  # s after the goal is dropped before a lost robot's first search turn
@@ -63,6 +72,8 @@ class FailureRule:
     probe_every: float = 4.0
     min_turn: float = 0.1
     min_turn_rate: float = MIN_TURN_RATE
+    creep_speed: float = CREEP_SPEED
+    creep_travel: float = CREEP_TRAVEL
 
 
 class FailureDetector:
@@ -93,6 +104,9 @@ class FailureDetector:
         self._turned = np.zeros(n)  # rad turned (|heading change| summed) in that stretch
         self._heading = np.full(n, np.nan)  # heading at the previous update, rad (NaN: untracked)
         self._prev_stamp = np.nan  # s, the previous update's
+        self._creeping = np.zeros(n, bool)  # in a stretch of slow commands
+        self._creep_anchor = np.zeros((n, 2))  # position where that stretch started, m
+        self._creep_expected = np.zeros((n, 2))  # the displacement commanded since, m
 
     def update(
         self,
@@ -122,6 +136,7 @@ class FailureDetector:
         self._since[restart] = stamp
         self._anchor[restart] = xy[restart]
         stuck = commanded & (stamp - self._since >= rule.window - 1e-9)
+        stuck |= self._creep(stamp, xy, tracked, np.asarray(v_commanded, np.float64))
         # turn commands: the heading must follow (summed |change|, so a full turn counts)
         heading_now = np.where(tracked, poses[:, 2], np.nan)
         step = np.abs(_wrap(heading_now - self._heading))
@@ -161,6 +176,37 @@ class FailureDetector:
         resting = self.failed & tracked & ~probing
         self._probe_heading[resting] = heading[resting]
         return self.failed.copy()
+
+    def _creep(
+        self, stamp: float, xy: np.ndarray, tracked: np.ndarray, v: np.ndarray
+    ) -> np.ndarray:
+        """(n,) bool: robots failed by the creep rule this tick (module docstring). v (n,) m/s,
+        the previous tick's commands, taken along the heading of the previous update."""
+        rule = self.rule
+        assert self.failed is not None
+        dt = stamp - self._prev_stamp
+        on = (np.abs(v) >= rule.creep_speed) & tracked & ~self.failed
+        on &= np.isfinite(self._heading)  # the heading the command was driven along
+        if not (np.isfinite(dt) and 0.0 < dt <= CREEP_GAP):
+            on[:] = False
+        go = on & self._creeping
+        h = np.where(go, self._heading, 0.0)
+        step = np.where(go, v * dt, 0.0)
+        self._creep_expected[:, 0] += step * np.cos(h)
+        self._creep_expected[:, 1] += step * np.sin(h)
+        start = on & ~self._creeping
+        self._creep_anchor[start] = xy[start]
+        self._creep_expected[~go] = 0.0
+        self._creeping = on
+        d = xy - self._creep_anchor
+        moved = on & (np.hypot(d[:, 0], d[:, 1]) >= rule.min_travel)
+        self._creep_anchor[moved] = xy[moved]  # it moves: the stretch starts again from here
+        self._creep_expected[moved] = 0.0
+        e = self._creep_expected
+        out = on & ~moved & (np.hypot(e[:, 0], e[:, 1]) >= rule.creep_travel)
+        self._creeping &= ~out
+        self._creep_expected[out] = 0.0
+        return out
 
     def _phase(self, stamp: float) -> np.ndarray:
         """(n,) s into the current probe of each failed robot (< 0: not probing now)."""

@@ -69,6 +69,40 @@ def test_commanded_to_turn_but_not_turning_is_failed_after_one_second():
     assert not det.failed[0] and [r for _, r in det.readmitted] == [0]
 
 
+def test_a_robot_commanded_to_creep_but_still_is_failed_by_where_it_should_be():
+    """Campaign default seed 0 episode 231: robot 11 failed 11 mm from its goal, was commanded
+    eq. 5's 13 mm/s (below min_speed) and stood 22 s undeclared, its step stuck. Robots 0-4
+    are commanded 13 mm/s along their heading 0 under 2 mm of pose noise: 0 stands (failed
+    once 5 cm are due: 50 / 13 = 3.8 s), 1 moves as commanded, 2 moves at a quarter of it,
+    3 is told forwards and backwards in turn (the settling law's dither, nothing due), 4 is
+    told 3 mm/s (below creep_speed)."""
+    rng = np.random.default_rng(0)
+    det = FailureDetector()
+    n = 5
+    v = np.array([0.013, 0.013, 0.013, 0.013, 0.003])
+    start = np.column_stack([np.zeros(n), np.arange(n) * 0.2, np.zeros(n)])
+    declared = None
+    for k in range(100):
+        t = 0.1 * k
+        truth = start.copy()
+        truth[1, 0] = 0.013 * t
+        truth[2, 0] = 0.25 * 0.013 * t
+        cmd = v.copy()
+        cmd[3] = 0.013 if (k // 5) % 2 == 0 else -0.013
+        poses = truth + np.column_stack([rng.normal(0.0, 0.002, (n, 2)), np.zeros(n)])
+        failed = det.update(t, poses, np.ones(n, bool), cmd)
+        if failed[0] and declared is None:
+            declared = t
+        assert not failed[1:].any(), (k, failed)
+    assert declared is not None and 3.8 <= declared <= 4.5, declared
+    assert det.detected == [(declared, 0)]
+    # a gap in the ticks (a stalled pipeline) is no evidence: the stretch starts again
+    det = FailureDetector()
+    poses = np.zeros((1, 3))
+    for t in (0.0, 0.1, 0.2, 0.3, 1.0, 1.1, 1.2, 1.3, 2.0, 2.1, 2.2, 2.3, 3.0):
+        assert not det.update(t, poses, np.ones(1, bool), np.array([0.019]))[0], t
+
+
 def test_slow_but_moving_and_untracked_robots_are_not_failed():
     det = FailureDetector()
     poses = np.zeros((2, 3))
