@@ -85,7 +85,8 @@ def main() -> None:
         K.neighbour_table(pos, robot.neighbor_dist, m, idx, d2, cnt)
 
     def te():
-        K.tracking_eps(pos, radii, idx, d2, cnt, robot.max_tracking_error, obst[0], obst[1], mp, mr, eps)
+        eps_max = robot.max_tracking_error
+        K.tracking_eps(pos, radii, idx, d2, cnt, eps_max, obst[0], obst[1], mp, mr, eps)
 
     def st():
         K.step(
@@ -113,8 +114,15 @@ def main() -> None:
     def rvo():
         sim.do_step()  # moves the agents: the state drifts one tick a call
 
-    for name, f in (("neighbour_table", nb), ("tracking_eps", te), ("step", st),
-                    ("unicycle_controls", uc), ("nh_orca (whole)", whole), ("rvo2 do_step", rvo)):  # fmt: skip
+    stages = (
+        ("neighbour_table", nb),
+        ("tracking_eps", te),
+        ("step", st),
+        ("unicycle_controls", uc),
+        ("nh_orca (whole)", whole),
+        ("rvo2 do_step", rvo),
+    )
+    for name, f in stages:
         f()
         print(f"{name:20s} {best(f, args.repeat):7.2f} ms", flush=True)
     print(f"neighbours per robot: mean {cnt.mean():.1f}, max {cnt.max()} (max_neighbors {m}); "
