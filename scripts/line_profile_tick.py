@@ -7,16 +7,13 @@ from __future__ import annotations
 
 import argparse
 import io
-import math
 
 from line_profiler import LineProfiler
 
 from planner import control, nhorca
-from planner.goals import clear_cache
-from planner.patterns import disk
 from planner.planner import Planner
 from swarmstage.bench.avoidance import WARMUP_TICKS, unicycle
-from swarmstage.bench.planner import crowd_start
+from swarmstage.bench.planner import crowd_planner
 from swarmstage.config import load_robot_type
 
 
@@ -27,11 +24,7 @@ def main() -> None:
     ap.add_argument("--min-ms", type=float, default=0.2, help="print lines above this per tick")
     args = ap.parse_args()
     robot = load_robot_type("epuck")
-    poses = crowd_start(args.n)
-    radius = 1.3 * math.sqrt(args.n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
-    planner = Planner(robot, seed=0)
-    planner.set_patterns([disk((0.0, 0.0), radius, (255, 0, 0))])
-    clear_cache()
+    poses, planner = crowd_planner(args.n, robot)
     prof = LineProfiler(Planner.step, nhorca.nh_orca, control.settle_controls)
     for tick in range(1 + WARMUP_TICKS + args.ticks):
         if tick > WARMUP_TICKS:

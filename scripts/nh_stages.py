@@ -7,22 +7,18 @@ python scripts/nh_stages.py 10000 [--tick 10] [--repeat 7]"""
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import numpy as np
 
 from planner import nhorca
 from planner import orca_kernel as K
-from planner.goals import clear_cache
 from planner.nhorca import polygon_table
 from planner.obstacles import as_obstacle_set
 from planner.orca import obstacle_args
-from planner.patterns import disk
-from planner.planner import Planner
 from planner.tracking import angular_limit
 from swarmstage.bench.avoidance import rvo_simulator, unicycle
-from swarmstage.bench.planner import crowd_start
+from swarmstage.bench.planner import crowd_planner
 from swarmstage.config import load_robot_type
 
 
@@ -43,11 +39,7 @@ def main() -> None:
     args = ap.parse_args()
     robot = load_robot_type("epuck")
     n = args.n
-    poses = crowd_start(n)
-    radius = 1.3 * math.sqrt(n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
-    planner = Planner(robot, seed=0)
-    planner.set_patterns([disk((0.0, 0.0), radius, (255, 0, 0))])
-    clear_cache()
+    poses, planner = crowd_planner(n, robot)
     seen: dict = {}
     real = nhorca.nh_orca
 

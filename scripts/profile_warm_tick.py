@@ -12,17 +12,13 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import math
 import pstats
 import time
 
 import numpy as np
 
-from planner.goals import clear_cache
-from planner.patterns import disk
-from planner.planner import Planner
 from swarmstage.bench.avoidance import WARMUP_TICKS, unicycle
-from swarmstage.bench.planner import crowd_start
+from swarmstage.bench.planner import crowd_planner
 from swarmstage.config import load_robot_type
 
 STAGES = (
@@ -50,11 +46,7 @@ def main() -> None:
     robot = load_robot_type("epuck")
     n = args.n
     dt = robot.control_period
-    poses = crowd_start(n)
-    radius = 1.3 * math.sqrt(n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
-    planner = Planner(robot, seed=0)
-    planner.set_patterns([disk((0.0, 0.0), radius, (255, 0, 0))])
-    clear_cache()
+    poses, planner = crowd_planner(n, robot)
     prof = cProfile.Profile()
     cpu: list[float] = []
     stats: list = []

@@ -66,8 +66,7 @@ def goal_generation_large(n: int, shows: tuple[str, ...] = ("paper",)) -> dict[s
 
     robot = load_robot_type("epuck")
     generate_goals([disk((0.0, 0.0), 1.0, (255, 0, 0))], 300, seed=0)  # kernels compiled
-    radius = 1.3 * math.sqrt(n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
-    cases = [("disk", (disk((0.0, 0.0), radius, (255, 0, 0)),))]
+    cases = [("disk", (disk((0.0, 0.0), crowd_disk_radius(n, robot), (255, 0, 0)),))]
     for name in shows:
         show = load_show(name, robots=n, check_goals=False)
         for k, step in enumerate(show.show.steps):
@@ -296,6 +295,22 @@ def crowd_start(n: int, seed: int = 0) -> np.ndarray:
     return np.column_stack([start, heading])
 
 
+def crowd_disk_radius(n: int, robot) -> float:
+    """m: a disk with room for n goals at the robot type's minimum spacing (hexagonal packing,
+    30 % spare), the pattern the bench's crowd forms."""
+    return 1.3 * math.sqrt(n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
+
+
+def crowd_planner(n: int, robot, seed: int = 0) -> tuple[np.ndarray, Planner]:
+    """The bench's moving crowd before its first tick: (n, 3) start poses (:func:`crowd_start`)
+    and a Planner (seed 0) given the disk of :func:`crowd_disk_radius`, the goal cache cleared
+    (the first tick generates its goals cold). The diagnosis scripts of issue 21 start here."""
+    planner = Planner(robot, seed=0)
+    planner.set_patterns([disk((0.0, 0.0), crowd_disk_radius(n, robot), (255, 0, 0))])
+    clear_cache()
+    return crowd_start(n, seed), planner
+
+
 def planner_step_crowd(
     n: int, ticks: int, robot, *, assigner=None, check_ticks: tuple[int, ...] = (0, 10)
 ) -> dict[str, Any]:
@@ -313,13 +328,9 @@ def planner_step_crowd(
     from swarmstage.bench.avoidance import WARMUP_TICKS, rvo_simulator, unicycle
 
     dt = robot.control_period
-    poses = crowd_start(n)
-    # a disk with room for n goals at the minimum spacing (hexagonal packing, 30 % spare)
-    radius = 1.3 * math.sqrt(n * robot.min_goal_spacing**2 * math.sqrt(3) / 2 / math.pi)
-    planner = Planner(robot, seed=0)
+    poses, planner = crowd_planner(n, robot)
     if assigner is not None:
         planner.assigner = assigner()
-    planner.set_patterns([disk((0.0, 0.0), radius, (255, 0, 0))])
     sim = rvo_simulator(robot, n, dt)
     t_step: list[float] = []
     c_step: list[float] = []
